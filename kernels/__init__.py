@@ -1,0 +1,1 @@
+"""NVIDIA Warp kernels: contact detection, Interaction Chains, rewards, observations."""

@@ -1,0 +1,39 @@
+"""The ``robotmover`` command line.
+
+Each sub-command lives next to the code it drives and registers itself here; heavy imports
+(warp, newton, torch) happen inside the command, so ``robotmover --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+# (module, function) pairs; each function takes the top-level subparsers object.
+_COMMANDS = (
+    ("robotmover.demos.cli", "register"),
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    import importlib
+
+    parser = argparse.ArgumentParser(prog="robotmover", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for module, func in _COMMANDS:
+        getattr(importlib.import_module(module), func)(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    result = args.func(args)
+    return int(result or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Human-object demonstrations: data model, synthetic generator, OMOMO loader, chains, storage."""

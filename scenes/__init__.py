@@ -1,0 +1,1 @@
+"""Robot and object models and the N-world builder."""

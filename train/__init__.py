@@ -1,0 +1,1 @@
+"""Thin trainer on rsl-rl-lib PPO: train / play / eval."""
