@@ -12,13 +12,15 @@ import sys
 # (module, function) pairs; each function takes the top-level subparsers object.
 _COMMANDS = (
     ("robotmover.demos.cli", "register"),
+    ("robotmover.scene_cli", "register"),
 )
 
 
 def build_parser() -> argparse.ArgumentParser:
     import importlib
 
-    parser = argparse.ArgumentParser(prog="robotmover", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="robotmover", description="RobotMover: learn to move large objects from human demonstrations.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for module, func in _COMMANDS:
         getattr(importlib.import_module(module), func)(sub)
@@ -26,6 +28,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    try:  # Warp prints a line per loaded module unless told otherwise
+        import warp
+
+        warp.config.log_level = warp.LOG_WARNING
+    except ImportError:
+        pass
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..kernels.contact import ROLE_GROUND, ROLE_NONE, ROLE_OBJECT, ROLE_ROBOT
 from .objects import ObjectSpec, get_object
 from .robot import CHAIN_MAX_KEYPOINTS, KEYPOINTS, LEGS, RobotHandles, RobotSpec, add_robot
 
@@ -36,11 +37,6 @@ __all__ = [
     "build_worlds",
 ]
 
-# Shape roles used by the contact kernel.
-ROLE_NONE = 0
-ROLE_GROUND = 1
-ROLE_ROBOT = 2
-ROLE_OBJECT = 3
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -56,6 +52,9 @@ class WorldSpec:
     """Ground friction, below every object's so that the object's own value decides the pair."""
     object_gap: float = 0.01
     """Contact detection gap of the object's shapes [m]."""
+    kinematic_base: bool = False
+    """Make the robot's root a kinematic body (SD mode drives it by velocity; SolverMuJoCo
+    holds it with a weld)."""
 
     def object_spec(self) -> ObjectSpec:
         return self.object if isinstance(self.object, ObjectSpec) else get_object(self.object)
@@ -163,6 +162,8 @@ def build_template(spec: WorldSpec):
     ground = b.add_ground_plane(cfg=newton.ModelBuilder.ShapeConfig(mu=spec.ground_friction, gap=spec.object_gap),
                                 label="ground")
     robot = add_robot(b, spec.robot)
+    if spec.kinematic_base:
+        b.body_flags[robot.root_body] = int(newton.BodyFlags.KINEMATIC)
     ox, oy, oyaw = spec.object_pose
     obj = add_object(b, spec.object_spec(), gap=spec.object_gap,
                      xform=wp.transform(wp.vec3(ox, oy, 0.0),

@@ -145,6 +145,9 @@ class GraspPoint:
     quat: tuple[float, float, float, float]
     thickness: float
     """Thickness of the grasped part between the jaws [m]."""
+    edge: float = 0.02
+    """How far the held material reaches from ``pos`` back toward the wrist, along gripper -x [m]
+    (where it ends: a plate's top edge, a bar's radius). The finger first touches it there."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -289,8 +292,9 @@ def _chair(name, width, depth, height, mass, friction, note, *, seat_h=0.45, bac
     back_x = -hx + back_t / 2
     parts.append(Part(name="backrest", shape="box", size=(back_t / 2, hy, (height - back_lo) / 2),
                       pos=(back_x, 0.0, (height + back_lo) / 2)))
-    grasp = GraspPoint(name="backrest_top", pos=(back_x, 0.0, height - 0.04), quat=_GRIP_DOWN_PINCH_X,
-                       thickness=back_t)
+    # the jaw point 2 cm below the top edge: the held plate then spans most of the finger
+    grasp = GraspPoint(name="backrest_top", pos=(back_x, 0.0, height - 0.02), quat=_GRIP_DOWN_PINCH_X,
+                       thickness=back_t, edge=0.02)
     return ObjectSpec(name=name, category="chair", parts=tuple(parts), mass=mass, friction=friction, grasp=grasp,
                       size_cm=_cm(width, depth, height), note=note)
 
@@ -305,8 +309,8 @@ def _table(name, width, depth, height, mass, friction, note, *, top_t=0.025, leg
         for i, (sx, sy) in enumerate(((1, 1), (1, -1), (-1, 1), (-1, -1)))
     ]
     parts.append(Part(name="top", shape="box", size=(hx, hy, top_t / 2), pos=(0.0, 0.0, height - top_t / 2)))
-    grasp = GraspPoint(name="table_edge", pos=(-hx + 0.035, 0.0, height - top_t / 2), quat=_GRIP_FORWARD_PINCH_Z,
-                       thickness=top_t)
+    grasp = GraspPoint(name="table_edge", pos=(-hx + 0.02, 0.0, height - top_t / 2), quat=_GRIP_FORWARD_PINCH_Z,
+                       thickness=top_t, edge=0.02)
     return ObjectSpec(name=name, category="table", parts=tuple(parts), mass=mass, friction=friction, grasp=grasp,
                       size_cm=_cm(width, depth, height), note=note)
 
@@ -321,7 +325,8 @@ def _stick(name, width, height, mass, friction, note, *, pole_r=0.015, grip_h=1.
     if top is not None:
         r, half_h = top
         parts.append(Part(name="top", shape="cylinder", size=(r, half_h), pos=(0.0, 0.0, height - half_h)))
-    grasp = GraspPoint(name="pole_grip", pos=(0.0, 0.0, grip_h), quat=_GRIP_FORWARD_PINCH_Y, thickness=2 * pole_r)
+    grasp = GraspPoint(name="pole_grip", pos=(0.0, 0.0, grip_h), quat=_GRIP_FORWARD_PINCH_Y, thickness=2 * pole_r,
+                       edge=pole_r)
     return ObjectSpec(name=name, category="stick", parts=tuple(parts), mass=mass, friction=friction, grasp=grasp,
                       size_cm=_cm(width, width, height), note=note)
 
@@ -337,7 +342,8 @@ def _rack(name, width, height, mass, friction, note, *, pole_r=0.02, grip_h=1.0)
         Part(name="arms_x", shape="box", size=(hw, 0.015, arm_t / 2), pos=(0.0, 0.0, height - 0.15)),
         Part(name="arms_y", shape="box", size=(0.015, hw, arm_t / 2), pos=(0.0, 0.0, height - 0.15)),
     ]
-    grasp = GraspPoint(name="pole_grip", pos=(0.0, 0.0, grip_h), quat=_GRIP_FORWARD_PINCH_Y, thickness=2 * pole_r)
+    grasp = GraspPoint(name="pole_grip", pos=(0.0, 0.0, grip_h), quat=_GRIP_FORWARD_PINCH_Y, thickness=2 * pole_r,
+                       edge=pole_r)
     return ObjectSpec(name=name, category="stick", parts=tuple(parts), mass=mass, friction=friction, grasp=grasp,
                       size_cm=_cm(width, width, height), note=note)
 
@@ -370,7 +376,7 @@ def _cart() -> ObjectSpec:
         for tag, sx, sy in (("fl", 1, 1), ("fr", 1, -1), ("rl", -1, 1), ("rr", -1, -1))
     )
     grasp = GraspPoint(name="cart_handle", pos=(handle_x, 0.0, handle_h - 0.016), quat=_GRIP_FORWARD_PINCH_Z,
-                       thickness=0.032)
+                       thickness=0.032, edge=0.016)
     return ObjectSpec(name="trash_cart", category="cart", parts=parts, mass=34.0, friction=0.6, grasp=grasp,
                       size_cm=(100.0, 180.0, 120.0), wheels=wheels,
                       note="loaded trash cart on four wheels, front casters swivel")

@@ -85,11 +85,11 @@ class RobotSpec:
     foot_offset: tuple[float, float, float] = (0.0, 0.0, -0.3365)
     """Foot centre in the lower-leg (kn child) body frame [m]."""
     foot_radius: float = 0.036
-    default_kp: tuple[float, float, float] = (500.0, 500.0, 40.0)
+    default_kp: tuple[float, float, float] = (500.0, 500.0, 20.0)
     """Position gains for (legs, arm, gripper) used when the MJCF has no actuators [N m/rad]."""
-    default_kd: tuple[float, float, float] = (40.0, 40.0, 1.0)
+    default_kd: tuple[float, float, float] = (40.0, 40.0, 0.5)
     """Damping gains for (legs, arm, gripper) used when the MJCF has no actuators [N m s/rad]."""
-    default_effort: tuple[float, float, float] = (115.0, 180.0, 16.0)
+    default_effort: tuple[float, float, float] = (115.0, 180.0, 10.0)
     """Torque limits for (legs, arm, gripper) used when the MJCF has no actuators [N m]."""
     shape_gap: float = 0.01
     """Contact detection gap [m] for the robot's shapes (Newton's default of 0.1 m makes MuJoCo

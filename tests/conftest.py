@@ -12,8 +12,9 @@ os.environ.setdefault("WARP_CACHE_PATH", os.path.join(os.path.expanduser("~"), "
 def _devices() -> list[str]:
     import warp as wp
 
-    wp.config.quiet = True
-    wp.init()
+    from robotmover.runtime import init_warp
+
+    init_warp("cpu")
     devs = ["cpu"]
     if wp.is_cuda_available():
         devs.append("cuda:0")

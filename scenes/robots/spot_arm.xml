@@ -45,7 +45,7 @@
       <position kp="300" kv="20" forcerange="-50 50"/>
     </default>
     <default class="gripper">
-      <position kp="40" kv="1" forcerange="-16 16"/>
+      <position kp="20" kv="0.5" forcerange="-10 10"/>
     </default>
   </default>
 
