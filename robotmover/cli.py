@@ -13,6 +13,7 @@ import sys
 _COMMANDS = (
     ("robotmover.demos.cli", "register"),
     ("robotmover.scene_cli", "register"),
+    ("robotmover.train.cli", "register"),
 )
 
 

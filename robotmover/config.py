@@ -39,7 +39,7 @@ class RewardConfig:
     """Which method's imitation term is rewarded: robotmover, rl, rl_ee, rl_ik, rl_ig."""
     method_weight: float = 1.0
     """Weight of the active method's term."""
-    chain_weights: tuple[float, ...] = (1.0, 0.8, 0.6, 0.4, 0.3)
+    chain_weights: tuple[float, ...] = (0.6, 0.4, 0.3, 0.2, 0.1)
     """alpha_i of the chain segments, object side first (largest at i = 0, as the paper says)."""
     w_pos: float = 1.0
     """Object position error weight in err_obj [1/m]."""
@@ -59,13 +59,15 @@ class RewardConfig:
     """Gripper-object force above which the gripper is in contact [N]."""
     gate_baselines: bool = False
     """Also zero the baselines' reward without gripper contact (the paper gates RobotMover only)."""
-    base_height: float = -5.0
+    # Regularizer weights are per control step and kept below the imitation term's typical value:
+    # a mostly negative per-step reward would teach the policy to end episodes early.
+    base_height: float = -2.0
     """Weight of (h - h*)^2 [1/m^2]."""
-    torque: float = -2.0e-5
-    """Weight of sum tau^2 [1/(N m)^2]."""
-    orientation: float = -2.0
+    torque: float = -1.0e-6
+    """Weight of sum tau^2 [1/(N m)^2] (legs and arm: standing costs ~0.01 per step)."""
+    orientation: float = -1.0
     """Weight of roll^2 + pitch^2 (projected gravity)."""
-    action_rate: float = -0.01
+    action_rate: float = -0.005
     """Weight of sum (a - a_prev)^2."""
     robot_ig_scale: float = 0.63
     """The robot's body scale for interaction-graph edges: shoulder height standing [m]."""
@@ -91,9 +93,9 @@ class RewardConfig:
 class ActionConfig:
     clip: float = 1.0
     """Actions are clipped to [-clip, clip] before scaling."""
-    sd_scale: tuple[float, ...] = (0.8, 0.4, 0.1, 0.2, 0.2, 0.8, 0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 0.4)
+    sd_scale: tuple[float, ...] = (0.8, 0.4, 0.1, 0.2, 0.2, 0.8, 0.3, 0.3, 0.3, 0.3, 0.3, 0.3, 0.3)
     """SD: base (vx, vy, vz) [m/s], (wx, wy, wz) [rad/s], 6 arm offsets, gripper offset [rad]."""
-    fd_scale: tuple[float, ...] = (0.3,) * 12 + (0.5,) * 6 + (0.4,)
+    fd_scale: tuple[float, ...] = (0.25,) * 12 + (0.3,) * 6 + (0.3,)
     """FD: 12 leg, 6 arm, 1 gripper target offsets [rad]."""
 
     def __post_init__(self):
@@ -122,7 +124,7 @@ class ResetConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class TerminationConfig:
-    drop_time: float = 0.5
+    drop_time: float = 1.0
     """Episode ends after this long without gripper contact [s]."""
     collision: bool = True
     """End the episode when the object touches a non-gripper robot body."""

@@ -468,8 +468,9 @@ class MoveEnv:
             self.episode_length, self.episode_sums, self.track_sum, self.last_sums, self.last_track,
             self.last_length])
 
-    def _reset_masked(self):
-        """Reset the worlds in ``self.reset_mask`` (device-side; capturable)."""
+    def _reset_masked(self, sample: bool = True):
+        """Reset the worlds in ``self.reset_mask`` (device-side; capturable). ``sample=False`` keeps the
+        clip and start frame already in ``self.clip`` / ``self.frame``."""
         import newton
 
         from robotmover.kernels.env import expand_world_mask
@@ -484,8 +485,9 @@ class MoveEnv:
         ix, W, m = self.index, self.num_envs, self.model
         cfg, b = self.config, self.bank_dev
         seed = int(cfg.seed)
-        self._launch(sample_episodes, W, [self.reset_mask, seed, self.rng_counter, b["clip_length"], self.min_frames],
-                     [self.clip, self.frame])
+        if sample:
+            self._launch(sample_episodes, W, [self.reset_mask, seed, self.rng_counter, b["clip_length"],
+                                              self.min_frames], [self.clip, self.frame])
         rc = cfg.reset
         self._launch(place_episodes, W, [
             self.reset_mask, seed, self.rng_counter, self.clip, self.frame, b["clip_start"], b["obj_pos"],
@@ -620,6 +622,39 @@ class MoveEnv:
             self._reset_masked()
             self._observe()
         return self._obs
+
+    def start_episodes(self, clip, frame=None, mask=None):
+        """Start new episodes on given reference clips (indices) and start frames in the masked worlds.
+
+        ``clip`` and ``frame`` are per-world integer arrays (or scalars); ``frame`` defaults to 0.
+        Evaluation uses this to run every policy on the same reference trajectories.
+        """
+        import warp as wp
+
+        W = self.num_envs
+        m = np.ones(W, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
+        c = np.broadcast_to(np.asarray(clip, dtype=np.int64), (W,))
+        f = np.broadcast_to(np.asarray(0 if frame is None else frame, dtype=np.int64), (W,))
+        if np.any((c < 0) | (c >= self.clip_count)):
+            raise ValueError(f"clip indices must be in [0, {self.clip_count}), got {c[m]}")
+        lengths = self.bank.clip_length[c]
+        if np.any((f < 0) | (f >= lengths - 1)):
+            raise ValueError("start frames must leave at least one step before their clip's end")
+        clips, frames = self.clip.numpy().copy(), self.frame.numpy().copy()
+        clips[m], frames[m] = c[m], f[m]
+        self.clip.assign(clips.astype(np.int32))
+        self.frame.assign(frames.astype(np.int32))
+        self.reset_mask.assign(m)
+        ctx = wp.ScopedStream(self._stream) if self.is_cuda else _null()
+        with ctx:
+            self._reset_masked(sample=False)
+            self._observe()
+        return self._obs
+
+    def clear_episode_stats(self):
+        """Forget the last finished episodes' statistics (NaN until a world finishes again)."""
+        for a in (self.last_track, self.last_sums, self.last_length):
+            a.fill_(float("nan"))
 
     # ------------------------------------------------------------------ inspection
     def set_command(self, velocity, mask=None):

@@ -31,7 +31,8 @@ class PPOConfig:
     entropy_coef: float = 0.005
     value_loss_coef: float = 1.0
     max_grad_norm: float = 1.0
-    init_noise_std: float = 1.0
+    init_noise_std: float = 0.6
+    """Initial action noise: with the grasp to keep from the first step, wide noise mostly drops it."""
     hidden_dims: tuple[int, ...] = (512, 256, 128)
     """Actor and critic hidden layers (the paper's [512, 256, 128])."""
     activation: str = "elu"

@@ -1,0 +1,218 @@
+#!/usr/bin/env python3
+"""Benchmark the environment step against bare physics, by stage, and check graph == eager.
+
+    python tools/bench.py --device cuda:0 --worlds 256,1024,4096,16384 --modes sd,fd --out bench.json
+    python tools/bench.py --device cpu --worlds 2 --steps 3 --repeats 1      # the CI-sized run
+
+For every (mode, worlds):
+  * ``full``: the whole environment step (actions, substeps, contact, chain, reward, terminations,
+    resets, observations), as the trainer calls it (CUDA graph on GPU);
+  * ``bare``: the same model stepping the same substeps with nothing of ours around it (the floor);
+  * ``stages``: each part of the step captured as its own graph and replayed alone;
+  * peak device memory per world (CUDA: the drop in free memory while the env is built and run).
+Timing: warm-up first (compilation and lazy allocation), then ``--repeats`` timed blocks of
+``--steps`` steps each, synchronized, median reported. Figures are env-steps/s (worlds x steps /
+seconds). With ``--check-graph`` a captured and an eager env with the same seed take the same
+random actions and their observations are compared.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+
+
+def _sync(device):
+    import warp as wp
+
+    wp.synchronize_device(device)
+
+
+def _time_blocks(fn, device, steps, repeats):
+    times = []
+    for _ in range(repeats):
+        _sync(device)
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            fn()
+        _sync(device)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def _captured(fn, device, stream):
+    """A replay function for ``fn`` captured as a CUDA graph (eager on CPU)."""
+    import warp as wp
+
+    if not device.startswith("cuda"):
+        return fn
+    with wp.ScopedStream(stream):
+        fn()
+        with wp.ScopedCapture(device=device, stream=stream) as cap:
+            fn()
+    graph = cap.graph
+    return lambda: wp.capture_launch(graph, stream=stream)
+
+
+def _free_memory(device):
+    if not device.startswith("cuda"):
+        return None
+    import torch
+
+    torch.cuda.synchronize()
+    return torch.cuda.mem_get_info(device)[0]
+
+
+def bench_case(mode, worlds, args):
+    import torch
+
+    from robotmover.config import EnvConfig, override
+    from robotmover.env import MoveEnv
+
+    device = args.device
+    free0 = _free_memory(device)
+    cfg = override(EnvConfig(num_envs=worlds, device=device, mode=mode, object=args.object), args.set)
+    t0 = time.perf_counter()
+    env = MoveEnv(cfg)
+    build_s = time.perf_counter() - t0
+    gen = torch.Generator(device="cpu").manual_seed(0)
+    actions = (torch.rand(worlds, env.num_actions, generator=gen) - 0.5).to(env.torch_device)
+
+    def full():
+        env.step(actions)
+
+    for _ in range(args.warmup):
+        full()
+    full_s = _time_blocks(full, device, args.steps, args.repeats)
+    free1 = _free_memory(device)
+
+    # the floor: the same solver, the same substeps, nothing else
+    def bare():
+        for _ in range(env.substeps):
+            env.solver.step(env.state0, env.state1, env.control, env.contacts, env.sim_dt)
+            env.state0, env.state1 = env.state1, env.state0
+        if env.substeps % 2:
+            env.state0, env.state1 = env.state1, env.state0
+
+    stream = env._stream
+    bare_fn = _captured(bare, device, stream)
+    bare_s = _time_blocks(bare_fn, device, args.steps, args.repeats)
+
+    stages = {}
+    if not args.no_stages:
+        from robotmover.kernels.env import advance_frames
+
+        env.reset_mask.fill_(False)  # resets timed as they cost when no world is done...
+        parts = {
+            "action+physics": env._physics,
+            "contact+chain+lookup": lambda: (env._launch(advance_frames, worlds, [], [env.frame, env.episode_length]),
+                                              env._sense()),
+            "reward+termination": env._reward_and_done,
+            "reset": env._reset_masked,
+            "observation": env._observe,
+        }
+        for name, fn in parts.items():
+            env.reset_mask.fill_(False)
+            replay = _captured(fn, device, stream)
+            stages[name] = _time_blocks(replay, device, args.steps, args.repeats) / args.steps
+        env.reset_mask.fill_(True)  # ... and when every world is
+        replay = _captured(env._reset_masked, device, stream)
+        stages["reset (all worlds)"] = _time_blocks(replay, device, args.steps, args.repeats) / args.steps
+        env.reset()
+    diag = env.diagnostics()
+    row = {
+        "mode": mode, "worlds": worlds, "build_s": build_s,
+        "full_steps_per_s": worlds * args.steps / full_s, "bare_steps_per_s": worlds * args.steps / bare_s,
+        "full_ms": 1e3 * full_s / args.steps, "bare_ms": 1e3 * bare_s / args.steps,
+        "ratio_full_over_bare_time": full_s / bare_s,
+        "stages_ms": {k: 1e3 * v for k, v in stages.items()},
+        "overflow_steps": diag["overflow_steps"], "solver_limit_steps": diag["solver_limit_steps"],
+        "nconmax": env.nconmax, "njmax": env.njmax,
+        "graph": env._graph is not None,
+    }
+    if free0 is not None:
+        row["device_mem_per_world_kb"] = (free0 - free1) / worlds / 1024
+    env.close()
+    del env
+    return row
+
+
+def check_graph(mode, worlds, args):
+    """Captured and eager envs, same seed and actions: the largest observation difference."""
+    import numpy as np
+    import torch
+
+    from robotmover.config import EnvConfig
+    from robotmover.env import MoveEnv
+
+    envs = [MoveEnv(EnvConfig(num_envs=worlds, device=args.device, mode=mode, cuda_graph=g)) for g in (True, False)]
+    gen = torch.Generator(device="cpu").manual_seed(1)
+    worst = 0.0
+    for _ in range(args.steps):
+        a = (torch.rand(worlds, envs[0].num_actions, generator=gen) - 0.5).to(envs[0].torch_device)
+        outs = [e.step(a)[0]["critic"].cpu().numpy() for e in envs]
+        worst = max(worst, float(np.abs(outs[0] - outs[1]).max()))
+    return {"mode": mode, "worlds": worlds, "steps": args.steps, "max_abs_obs_diff": worst,
+            "graph_captured": envs[0]._graph is not None}
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--device", default=None)
+    p.add_argument("--worlds", default="256,1024,4096")
+    p.add_argument("--modes", default="sd,fd")
+    p.add_argument("--object", default="chair")
+    p.add_argument("--steps", type=int, default=20, help="steps per timed block")
+    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--warmup", type=int, default=3)
+    p.add_argument("--no-stages", action="store_true")
+    p.add_argument("--check-graph", action="store_true")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="EnvConfig override")
+    p.add_argument("--out", default=None, help="write the results as JSON here")
+    args = p.parse_args(argv)
+    from robotmover.runtime import init_warp
+
+    args.device = init_warp(args.device)
+    card = _card(args.device)
+    rows, checks = [], []
+    for mode in args.modes.split(","):
+        if args.check_graph:
+            checks.append(check_graph(mode, min(64, int(args.worlds.split(",")[0])), args))
+        for w in (int(x) for x in args.worlds.split(",")):
+            rows.append(bench_case(mode, w, args))
+            print(json.dumps(rows[-1]), flush=True)
+    result = {"device": args.device, "card": card, "rows": rows, "graph_checks": checks}
+    if args.out:
+        with open(args.out, "w") as f:
+            json.dump(result, f, indent=2)
+    print(f"\n{card}")
+    print(f"{'mode':<4} {'worlds':>7} {'full steps/s':>13} {'bare steps/s':>13} {'full/bare time':>15} "
+          f"{'mem/world':>10}")
+    for r in rows:
+        mem = f"{r['device_mem_per_world_kb']:.0f} KB" if "device_mem_per_world_kb" in r else "-"
+        print(f"{r['mode']:<4} {r['worlds']:>7} {r['full_steps_per_s']:>13,.0f} {r['bare_steps_per_s']:>13,.0f} "
+              f"{r['ratio_full_over_bare_time']:>15.2f} {mem:>10}")
+    for r in rows:
+        if r["stages_ms"]:
+            print(f"stages {r['mode']} {r['worlds']}: " + ", ".join(f"{k} {v:.3f} ms" for k, v in r["stages_ms"].items()))
+    for c in checks:
+        print(f"graph vs eager {c['mode']} {c['worlds']} worlds, {c['steps']} steps: max |obs diff| "
+              f"{c['max_abs_obs_diff']:.2e} (captured: {c['graph_captured']})")
+    return 0
+
+
+def _card(device) -> str:
+    if device.startswith("cuda"):
+        import torch
+
+        return torch.cuda.get_device_name(device)
+    import platform
+
+    return f"CPU ({platform.processor() or platform.machine()})"
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,175 @@
+"""``robotmover train | play | eval | compare | export``."""
+
+from __future__ import annotations
+
+import json
+import pathlib
+import sys
+
+from robotmover.config import METHODS, MODES
+
+# The embedded default: what `robotmover train` with no arguments runs. Sized to finish in a
+# few minutes on a 2-core CPU; on a GPU, the paper's 4096 worlds.
+CPU_DEFAULT = dict(num_envs=16, iterations=25, eval_clips=4, rollout_seconds=4.0)
+GPU_DEFAULT = dict(num_envs=4096, iterations=1500, eval_clips=10, rollout_seconds=8.0)
+
+
+def register(subparsers) -> None:
+    t = subparsers.add_parser("train", help="train a policy with PPO (no arguments: the embedded default)",
+                              description="Train a RobotMover (or baseline) policy. With no arguments: chair, SD, "
+                                          "RobotMover on the default synthetic demonstrations, CPU-sized without a GPU.")
+    t.add_argument("--object", default="chair")
+    t.add_argument("--mode", default="sd", choices=MODES)
+    t.add_argument("--method", default="robotmover", choices=METHODS)
+    t.add_argument("--num-envs", type=int, default=None, help="worlds (default: 4096 on GPU, 16 on CPU)")
+    t.add_argument("--iterations", type=int, default=None, help="PPO iterations (default: 1500 on GPU, 25 on CPU)")
+    t.add_argument("--device", default=None, help="cuda:0, cpu, ... (default: cuda:0 when present)")
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--demos", default=None, metavar="FILE", help="demonstration / reference bank file (.npz)")
+    t.add_argument("--run-dir", default=None, help="run folder (default: runs/<object>-<mode>-<method>-s<seed>-<time>)")
+    t.add_argument("--resume", default=None, metavar="RUN_DIR", help="continue the run in RUN_DIR")
+    t.add_argument("--max-minutes", type=float, default=None, help="stop (checkpointed) after this much wall time")
+    t.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override any config field, e.g. env.solver.substeps=4 or ppo.learning_rate=3e-4")
+    t.add_argument("--no-eval", action="store_true", help="skip the final evaluation and rollout")
+    t.add_argument("--verbose", action="store_true", help="also print rsl-rl's per-iteration report")
+    t.set_defaults(func=_train)
+
+    p = subparsers.add_parser("play", help="run a policy and write a USD rollout with both Interaction Chains")
+    p.add_argument("--checkpoint", required=True, help="checkpoint file or run folder")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--target-velocity", nargs=3, type=float, metavar=("VX", "VY", "WZ"),
+                   help="object target velocity in its own plane frame [m/s, m/s, rad/s]")
+    g.add_argument("--demo", default=None, metavar="NAME", help="reference clip to follow (default: the first)")
+    p.add_argument("--object", default=None, help="move another object than the one trained on")
+    p.add_argument("--seconds", type=float, default=8.0)
+    p.add_argument("--out", default=None, help="USD file (default: <run>/play.usda)")
+    p.add_argument("--device", default=None)
+    p.set_defaults(func=_play)
+
+    e = subparsers.add_parser("eval", help="tracking score over reference clips x seeds (JSON + bar plot)")
+    e.add_argument("--checkpoint", required=True, help="checkpoint file or run folder")
+    e.add_argument("--clips", type=int, default=10)
+    e.add_argument("--seeds", type=int, default=5)
+    e.add_argument("--object", default=None, help="evaluate on another object (e.g. a diverse-object variant)")
+    e.add_argument("--device", default=None)
+    e.add_argument("--out", default=None, help="output folder (default: the run folder)")
+    e.set_defaults(func=_eval)
+
+    c = subparsers.add_parser("compare", help="methods side by side (the paper's simulation bar plot)")
+    c.add_argument("runs", nargs="+", metavar="RUN", help="run folders with an eval.json or summary.json")
+    c.add_argument("--out", default="compare.png")
+    c.set_defaults(func=_compare)
+
+    x = subparsers.add_parser("export", help="export a policy to TorchScript and ONNX (normalizer folded in)")
+    x.add_argument("--checkpoint", required=True)
+    x.add_argument("--out", required=True, metavar="DIR")
+    x.add_argument("--no-onnx", action="store_true")
+    x.set_defaults(func=_export)
+
+
+def _fail(msg: str) -> int:
+    print(f"robotmover: {msg}", file=sys.stderr)
+    return 2
+
+
+def build_train_config(args):
+    from robotmover.config import EnvConfig, RewardConfig, override
+    from robotmover.runtime import init_warp
+
+    from .config import TrainConfig
+
+    device = init_warp(args.device)
+    sized = GPU_DEFAULT if device.startswith("cuda") else CPU_DEFAULT
+    env = EnvConfig(object=args.object, mode=args.mode, reward=RewardConfig(method=args.method),
+                    num_envs=args.num_envs or sized["num_envs"], device=device, seed=args.seed, demos=args.demos)
+    cfg = TrainConfig(env=env, iterations=args.iterations or sized["iterations"], run_dir=args.run_dir,
+                      eval_clips=sized["eval_clips"], rollout_seconds=sized["rollout_seconds"])
+    return override(cfg, args.set)
+
+
+def _train(args) -> int:
+    from .runner import CheckpointError, train
+
+    try:
+        cfg = build_train_config(args)
+        run = train(cfg, resume=args.resume, max_minutes=args.max_minutes, verbose=args.verbose,
+                    evaluate_at_end=not args.no_eval)
+    except (CheckpointError, FileExistsError, ValueError, KeyError) as e:
+        return _fail(str(e.args[0] if isinstance(e, KeyError) else e))
+    print(f"run folder: {run.dir}")
+    return 0
+
+
+def _run_dir_of(checkpoint: str) -> pathlib.Path:
+    p = pathlib.Path(checkpoint)
+    return p if p.is_dir() else p.parent.parent
+
+
+def _play(args) -> int:
+    from .evaluate import write_rollout
+    from .runner import CheckpointError
+
+    out = args.out or str(_run_dir_of(args.checkpoint) / "play.usda")
+    try:
+        path = write_rollout(args.checkpoint, out, seconds=args.seconds, device=args.device, demo=args.demo,
+                             target_velocity=args.target_velocity, object_name=args.object)
+    except (CheckpointError, ValueError) as e:
+        return _fail(str(e))
+    print(f"wrote {path}")
+    return 0
+
+
+def _eval(args) -> int:
+    from .evaluate import evaluate
+    from .plots import plot_evaluation
+    from .runner import CheckpointError
+
+    try:
+        summary = evaluate(args.checkpoint, clips=args.clips, seeds=args.seeds, device=args.device,
+                           object_name=args.object)
+    except (CheckpointError, ValueError) as e:
+        return _fail(str(e))
+    out = pathlib.Path(args.out) if args.out else _run_dir_of(args.checkpoint)
+    out.mkdir(parents=True, exist_ok=True)
+    suffix = f"-{args.object}" if args.object else ""
+    (out / f"eval{suffix}.json").write_text(json.dumps(summary, indent=2))
+    plot_evaluation(summary, out / f"eval{suffix}.png")
+    print(f"tracking score {summary['tracking_score_mean']:.3f} +- {summary['tracking_score_std']:.3f} over "
+          f"{summary['episodes']} episodes ({summary['clips']} clips x {summary['seeds']} seeds); "
+          f"success {summary['success_rate']:.0%}; wrote {out / f'eval{suffix}.json'}")
+    return 0
+
+
+def _compare(args) -> int:
+    from .plots import METHOD_LABEL, plot_comparison
+
+    groups: dict = {}
+    rows = []
+    for r in args.runs:
+        d = pathlib.Path(r)
+        src = next((d / n for n in ("eval.json", "summary.json") if (d / n).is_file()), None)
+        if src is None:
+            return _fail(f"{d} has no eval.json or summary.json; run `robotmover eval --checkpoint {d}` first")
+        s = json.loads(src.read_text())
+        groups.setdefault((s["object"], s["mode"]), {}).setdefault(s["method"], []).append(s["tracking_score_mean"])
+        rows.append((s["object"], s["mode"], s["method"], s["tracking_score_mean"], s["tracking_score_std"], d.name))
+    path = plot_comparison(groups, args.out)
+    print(f"{'object':<12} {'mode':<4} {'method':<11} {'score':>6} {'std':>6}  run")
+    for o, m, meth, mean, std, name in sorted(rows):
+        print(f"{o:<12} {m:<4} {METHOD_LABEL.get(meth, meth):<11} {mean:6.3f} {std:6.3f}  {name}")
+    print(f"wrote {path}")
+    return 0
+
+
+def _export(args) -> int:
+    from .export import export_policy
+    from .runner import CheckpointError
+
+    try:
+        paths = export_policy(args.checkpoint, args.out, onnx=not args.no_onnx)
+    except CheckpointError as e:
+        return _fail(str(e))
+    for k, v in paths.items():
+        print(f"{k}: {v}")
+    return 0
