@@ -25,7 +25,9 @@ def fold_normalizer(actor):
     from torch import nn
 
     mlp = copy.deepcopy(actor.mlp).cpu().float()
-    layers = list(mlp.children()) if isinstance(mlp, nn.Sequential) else [mlp]
+    # iterate the Sequential, not children(): rsl-rl's MLP reuses one activation module between
+    # layers, and children() yields each module once
+    layers = list(mlp) if isinstance(mlp, nn.Sequential) else [mlp]
     first = next(m for m in layers if isinstance(m, nn.Linear))
     norm = actor.obs_normalizer
     if not isinstance(norm, nn.Identity):
