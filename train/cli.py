@@ -32,6 +32,9 @@ def register(subparsers) -> None:
     t.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override any config field, e.g. env.solver.substeps=4 or ppo.learning_rate=3e-4")
     t.add_argument("--no-eval", action="store_true", help="skip the final evaluation and rollout")
+    t.add_argument("--nproc", type=int, default=None, metavar="K",
+                   help="train on K devices (one process each, torch.distributed: NCCL on GPUs, gloo on CPU); "
+                        "--num-envs is per process")
     t.add_argument("--verbose", action="store_true", help="also print rsl-rl's per-iteration report")
     t.set_defaults(func=_train)
 
@@ -88,9 +91,42 @@ def build_train_config(args):
     return override(cfg, args.set)
 
 
+def _relaunch_distributed(args) -> int:
+    """Start ``args.nproc`` ranks of this same command under torch.distributed.run."""
+    import os
+    import subprocess
+
+    from .runner import default_run_dir
+
+    cfg = build_train_config(args)
+    run_dir = args.resume or args.run_dir or str(default_run_dir(cfg))
+    argv = ["train", "--object", args.object, "--mode", args.mode, "--method", args.method, "--seed", str(args.seed),
+            "--num-envs", str(cfg.env.num_envs), "--iterations", str(cfg.iterations)]
+    if args.device:
+        argv += ["--device", args.device]
+    if args.demos:
+        argv += ["--demos", args.demos]
+    argv += ["--resume", run_dir] if args.resume else ["--run-dir", run_dir]
+    if args.max_minutes is not None:
+        argv += ["--max-minutes", str(args.max_minutes)]
+    for item in args.set:
+        argv += ["--set", item]
+    if args.no_eval:
+        argv.append("--no-eval")
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", f"--nproc_per_node={args.nproc}",
+           "-m", "robotmover.cli", *argv]
+    print(" ".join(cmd), flush=True)
+    env = dict(os.environ, NCCL_NVLS_ENABLE="0", TORCH_SYMM_MEM_DISABLE_MULTICAST="1")
+    return subprocess.call(cmd, env=env)
+
+
 def _train(args) -> int:
+    import os
+
     from .runner import CheckpointError, train
 
+    if args.nproc and args.nproc > 1 and int(os.getenv("WORLD_SIZE", "1")) == 1:
+        return _relaunch_distributed(args)
     try:
         cfg = build_train_config(args)
         run = train(cfg, resume=args.resume, max_minutes=args.max_minutes, verbose=args.verbose,

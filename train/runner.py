@@ -181,6 +181,27 @@ def make_runner(env, ppo: PPOConfig, log_dir: str | None, device: str, *, quiet:
 
     class RobotMoverRunner(OnPolicyRunner):
         train_config: dict | None = None
+
+        def _configure_multi_gpu(self) -> None:
+            """rsl-rl's multi-GPU set-up, with the gloo backend on CPU (rsl-rl assumes NCCL and CUDA).
+
+            One process per device; torchrun sets WORLD_SIZE, RANK and LOCAL_RANK. Gradients and the
+            observation normalizers are all-reduced by rsl-rl's PPO; only rank 0 logs and saves.
+            """
+            import torch
+
+            world = int(os.getenv("WORLD_SIZE", "1"))
+            if world <= 1 or str(self.device).startswith("cuda"):
+                return super()._configure_multi_gpu()
+            self.gpu_world_size = world
+            self.is_distributed = True
+            self.gpu_local_rank = int(os.getenv("LOCAL_RANK", "0"))
+            self.gpu_global_rank = int(os.getenv("RANK", "0"))
+            self.cfg["multi_gpu"] = {"global_rank": self.gpu_global_rank, "local_rank": self.gpu_local_rank,
+                                     "world_size": world}
+            if not torch.distributed.is_initialized():
+                torch.distributed.init_process_group(backend="gloo", rank=self.gpu_global_rank, world_size=world)
+
         checkpoint_dir: pathlib.Path | None = None
         """Where checkpoints go (rsl-rl names them model_<it>.pt in its log folder; we keep the name)."""
 
@@ -244,7 +265,11 @@ def train(cfg: TrainConfig, *, resume: str | None = None, max_minutes: float | N
 
     from robotmover.env import MoveEnv
 
+    rank, world = int(os.getenv("RANK", "0")), int(os.getenv("WORLD_SIZE", "1"))
+    main_rank = rank == 0
     log = log or (lambda line: print(line, flush=True))
+    if not main_rank:
+        log = lambda line: None  # noqa: E731  (rank 0 speaks for all)
     if resume is not None:
         run = Run(pathlib.Path(resume))
         saved = config_from_json(run.dir / "config.json")
@@ -252,15 +277,25 @@ def train(cfg: TrainConfig, *, resume: str | None = None, max_minutes: float | N
         cfg = dataclasses.replace(saved, iterations=cfg.iterations)
         start_iteration = int(ckpt["iteration"]) + 1
     else:
+        if world > 1 and cfg.run_dir is None:
+            raise ValueError("distributed training needs an explicit run folder (--run-dir) shared by all ranks")
         run = Run(pathlib.Path(cfg.run_dir) if cfg.run_dir else default_run_dir(cfg))
         if run.latest.exists():
             raise FileExistsError(f"{run.dir} already holds a run; pass --resume {run.dir} to continue it")
-        run.dir.mkdir(parents=True, exist_ok=True)
-        (run.dir / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=2))
+        if main_rank:
+            run.dir.mkdir(parents=True, exist_ok=True)
+            (run.dir / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=2))
         start_iteration = 0
-    _seed_everything(cfg.env.seed + start_iteration)
+    env_cfg = cfg.env
+    if world > 1:  # one process per device, each with its own worlds and its own noise
+        device = env_cfg.device or "cuda:0"
+        if device.startswith("cuda"):
+            device = f"cuda:{int(os.getenv('LOCAL_RANK', '0'))}"
+            torch.cuda.set_device(device)
+        env_cfg = dataclasses.replace(env_cfg, device=device, seed=env_cfg.seed + 1000 * rank)
+    _seed_everything(env_cfg.seed + start_iteration)
 
-    env = MoveEnv(cfg.env)
+    env = MoveEnv(env_cfg)
     runner = make_runner(env, cfg.ppo, log_dir=str(run.dir), device=str(env.torch_device), quiet=not verbose)
     if runner.cfg["logger"] != "tensorboard":
         log("tensorboard is not installed here: scalars go to scalars.jsonl")
@@ -279,12 +314,20 @@ def train(cfg: TrainConfig, *, resume: str | None = None, max_minutes: float | N
     elapsed_before = run.read_progress()[-1]["wall_s"] if run.read_progress() else 0.0
     budget_s = None if max_minutes is None else max_minutes * 60.0
     progress_new = not run.progress.exists()
-    progress_file = run.progress.open("a", newline="")
+    progress_file = run.progress.open("a", newline="") if main_rank else io.StringIO()
     writer_csv = csv.DictWriter(progress_file, fieldnames=PROGRESS_FIELDS)
-    if progress_new:
+    if progress_new and main_rank:
         writer_csv.writeheader()
     original_log = runner.logger.log
-    steps_per_iter = env.num_envs * cfg.ppo.num_steps_per_env
+    steps_per_iter = env.num_envs * cfg.ppo.num_steps_per_env * world
+
+    def budget_spent() -> bool:
+        spent = budget_s is not None and time.time() - started > budget_s
+        if world > 1:  # every rank stops at the same iteration: rank 0 decides
+            flag = torch.tensor([float(spent)], device=env.torch_device)
+            torch.distributed.broadcast(flag, src=0)
+            spent = bool(flag.item() > 0)
+        return spent
 
     def hooked_log(**kw):
         buf = io.StringIO()
@@ -314,9 +357,10 @@ def train(cfg: TrainConfig, *, resume: str | None = None, max_minutes: float | N
         eta = (time.time() - started) / done_here * (kw["total_it"] - it - 1)
         log(f"it {it + 1:>5}/{kw['total_it']} | {row['steps_per_s']:>10,.0f} steps/s | reward {row['mean_reward']:7.3f}"
             f" | track {row['tracking_score']:.3f} | episode {row['episode_length_s']:5.1f} s | ETA {_fmt_s(eta)}")
-        if budget_s is not None and time.time() - started > budget_s and it + 1 < kw["total_it"]:
+        if budget_spent() and it + 1 < kw["total_it"]:
             runner.current_learning_iteration = it
-            runner.save(str(run.checkpoints / f"model_{it}.pt"))
+            if main_rank:
+                runner.save(str(run.checkpoints / f"model_{it}.pt"))
             raise _Budget()
 
     runner.logger.log = hooked_log
@@ -329,6 +373,10 @@ def train(cfg: TrainConfig, *, resume: str | None = None, max_minutes: float | N
     finally:
         progress_file.close()
         runner.logger.stop_logging_writer()
+        if world > 1 and os.getenv("ROBOTMOVER_DDP_CHECK"):  # diagnostic: every rank's final weights
+            torch.save(runner.alg.save()["actor_state_dict"], run.dir / f"ddp_rank{rank}.pt")
+    if not main_rank:
+        return run
     # learn() saved model_<last>.pt (and latest.pt through our save)
     try:
         from .plots import plot_curves
