@@ -69,8 +69,9 @@ class RewardConfig:
     """Weight of roll^2 + pitch^2 (projected gravity)."""
     action_rate: float = -0.005
     """Weight of sum (a - a_prev)^2."""
-    robot_ig_scale: float = 0.63
-    """The robot's body scale for interaction-graph edges: shoulder height standing [m]."""
+    robot_ig_scale: float | None = None
+    """The robot's body scale for interaction-graph edges [m]; None: the gripper-to-base path
+    length of its chain (the demonstrator's scale is the same path, hand to pelvis)."""
 
     def __post_init__(self):
         if self.method not in METHODS:

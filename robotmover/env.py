@@ -145,6 +145,10 @@ class MoveEnv:
         self.keypoint_body = arr(np.array(kp_body, dtype=np.int32), wp.int32)
         self.keypoint_offset = arr(np.array(kp_off, dtype=np.float32), wp.vec3)
         self.gripper_kp = len(self.keypoint_names) - 1
+        # the robot's body scale for RL-IG: gripper -> wrist -> elbow -> shoulder -> base path length
+        kp_home = np.array([_transform_point(model.body_q.numpy()[b], o) for b, o in zip(kp_body, kp_off)])
+        path = [self.gripper_kp] + [KEYPOINTS.index(k) for k in ("wrist", "elbow", "shoulder", "base")]
+        self.robot_ig_scale = float(sum(np.linalg.norm(kp_home[a] - kp_home[b]) for a, b in zip(path, path[1:])))
         self.ig_robot_kp = arr(np.array([KEYPOINTS.index(k) for k in ("base", "shoulder", "elbow")]
                                         + [self.gripper_kp], dtype=np.int32), wp.int32)
         self.foot_kp = arr(ix.foot_keypoints(), wp.int32)
@@ -373,7 +377,7 @@ class MoveEnv:
         p.w_ee, p.w_ik, p.w_ig = c.w_ee, c.w_ik, c.w_ig
         p.force_min = c.force_min
         p.base_height_target = self.robot_spec.stand_height
-        p.robot_ig_scale = c.robot_ig_scale
+        p.robot_ig_scale = c.robot_ig_scale if c.robot_ig_scale is not None else self.robot_ig_scale
         p.gate_baselines = int(c.gate_baselines)
         return p
 
@@ -734,6 +738,10 @@ def _identity():
     import warp as wp
 
     return wp.transform_identity()
+
+
+def _transform_point(X: np.ndarray, p) -> np.ndarray:
+    return _quat_rotate(np.asarray(X[3:7], dtype=np.float64), np.asarray(p, dtype=np.float64)) + X[:3]
 
 
 def _quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:

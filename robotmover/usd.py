@@ -625,7 +625,7 @@ def _author_mass(pxr, prim, mass: float, com: np.ndarray, inertia: np.ndarray) -
     api.CreateCenterOfMassAttr(Gf.Vec3f(*map(float, com)))
     tensor = 0.5 * (np.asarray(inertia, dtype=np.float64) + np.asarray(inertia, dtype=np.float64).T)
     moments, axes = _principal_frame(tensor)
-    qx, qy, qz, qw = _quat_from_matrix(axes)
+    qx, qy, qz, qw = _quat_tuple(axes)
     api.CreateDiagonalInertiaAttr(Gf.Vec3f(*map(float, np.maximum(moments, 0.0))))
     api.CreatePrincipalAxesAttr(Gf.Quatf(qw, qx, qy, qz))
 
@@ -991,22 +991,8 @@ def _principal_frame(tensor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return best[2], best[1]
 
 
-def _quat_from_matrix(m: np.ndarray) -> tuple[float, float, float, float]:
-    """Unit quaternion (x, y, z, w) of a proper rotation matrix (Shepperd's method)."""
-    m = np.asarray(m, dtype=np.float64)
-    tr = np.trace(m)
-    if tr > 0.0:
-        s = math.sqrt(tr + 1.0) * 2.0
-        q = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s]
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2]) * 2.0
-        q = [0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s]
-    elif m[1, 1] > m[2, 2]:
-        s = math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2]) * 2.0
-        q = [(m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s]
-    else:
-        s = math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1]) * 2.0
-        q = [(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s, (m[1, 0] - m[0, 1]) / s]
-    q = np.asarray(q)
-    q /= np.linalg.norm(q)
-    return tuple(float(c) for c in q)
+def _quat_tuple(m) -> tuple[float, float, float, float]:
+    """Unit quaternion (x, y, z, w), w >= 0, of a rotation matrix."""
+    from robotmover.demos.geometry import quat_from_matrix
+
+    return tuple(float(c) for c in quat_from_matrix(m))

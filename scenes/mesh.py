@@ -607,7 +607,7 @@ def fit_primitive(points: np.ndarray) -> PrimitiveFit:
         rot, size = _canonical_box(rot, np.asarray(size))
     elif shape in ("cylinder", "capsule"):
         rot = _rotation_z_to(rot[:, 2])
-    return PrimitiveFit(shape=shape, size=size, pos=tuple(float(c) for c in center), quat=_quat_from_matrix(rot),
+    return PrimitiveFit(shape=shape, size=size, pos=tuple(float(c) for c in center), quat=_quat_tuple(rot),
                         volume=float(vol), candidates={k: float(v[0]) for k, v in candidates.items()}, flat=flat)
 
 
@@ -856,24 +856,8 @@ def _rotation_z_to(axis: np.ndarray) -> np.ndarray:
     return np.eye(3) + vx + vx @ vx / (1.0 + c)
 
 
-def _quat_from_matrix(m: np.ndarray) -> tuple[float, float, float, float]:
-    """Unit quaternion (x, y, z, w) of a proper rotation matrix (Shepperd's method)."""
-    m = np.asarray(m, dtype=np.float64)
-    tr = np.trace(m)
-    if tr > 0.0:
-        s = math.sqrt(tr + 1.0) * 2.0
-        q = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s]
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2]) * 2.0
-        q = [0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s]
-    elif m[1, 1] > m[2, 2]:
-        s = math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2]) * 2.0
-        q = [(m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s]
-    else:
-        s = math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1]) * 2.0
-        q = [(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s, (m[1, 0] - m[0, 1]) / s]
-    q = np.asarray(q)
-    q /= np.linalg.norm(q)
-    if q[3] < 0.0:
-        q = -q
-    return tuple(float(c) for c in q)
+def _quat_tuple(m) -> tuple[float, float, float, float]:
+    """Unit quaternion (x, y, z, w), w >= 0, of a rotation matrix."""
+    from robotmover.demos.geometry import quat_from_matrix
+
+    return tuple(float(c) for c in quat_from_matrix(m))

@@ -231,35 +231,9 @@ def _quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 def _quat_from_matrix_cols(x, y, z) -> tuple[float, float, float, float]:
     """Quaternion (x, y, z, w) of the rotation whose columns are the given unit axes."""
-    m = np.column_stack([x, y, z]).astype(np.float64)
-    tr = np.trace(m)
-    if tr > 0:
-        s = math.sqrt(tr + 1.0) * 2
-        w = 0.25 * s
-        qx = (m[2, 1] - m[1, 2]) / s
-        qy = (m[0, 2] - m[2, 0]) / s
-        qz = (m[1, 0] - m[0, 1]) / s
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2]) * 2
-        w = (m[2, 1] - m[1, 2]) / s
-        qx = 0.25 * s
-        qy = (m[0, 1] + m[1, 0]) / s
-        qz = (m[0, 2] + m[2, 0]) / s
-    elif m[1, 1] > m[2, 2]:
-        s = math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2]) * 2
-        w = (m[0, 2] - m[2, 0]) / s
-        qx = (m[0, 1] + m[1, 0]) / s
-        qy = 0.25 * s
-        qz = (m[1, 2] + m[2, 1]) / s
-    else:
-        s = math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1]) * 2
-        w = (m[1, 0] - m[0, 1]) / s
-        qx = (m[0, 2] + m[2, 0]) / s
-        qy = (m[1, 2] + m[2, 1]) / s
-        qz = 0.25 * s
-    q = np.array([qx, qy, qz, w])
-    q /= np.linalg.norm(q)
-    return tuple(float(c) for c in q)
+    from robotmover.demos.geometry import quat_from_matrix
+
+    return tuple(float(c) for c in quat_from_matrix(np.column_stack([x, y, z])))
 
 
 # Gripper orientations in the object frame (see GraspPoint): pointing down onto a vertical plate,
