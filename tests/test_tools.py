@@ -19,13 +19,15 @@ def _load(name):
 def test_env_benchmark_runs_and_graph_matches_eager(tmp_path):
     out = tmp_path / "bench.json"
     assert _load("bench").main(["--device", "cpu", "--worlds", "2", "--modes", "sd", "--steps", "2", "--repeats", "1",
-                                "--warmup", "1", "--check-graph", "--out", str(out)]) == 0
+                                "--warmup", "1", "--check-graph", "--train-iterations", "2", "--out", str(out)]) == 0
     res = json.loads(out.read_text())
     row = res["rows"][0]
     assert row["full_steps_per_s"] > 0 and row["bare_steps_per_s"] > 0
     assert set(row["stages_ms"]) >= {"action+physics", "contact+chain+lookup", "reward+termination", "reset",
                                      "observation"}
     assert res["graph_checks"][0]["max_abs_obs_diff"] == 0.0, "on CPU both envs run eagerly: identical"
+    t = res["training"][0]
+    assert t["train_steps_per_s"] > 0 and 0.0 < t["update_share"] < 1.0
 
 
 def test_kernel_benchmark_checks_torch_against_warp(tmp_path):

@@ -140,6 +140,40 @@ def bench_case(mode, worlds, args):
     return row
 
 
+def bench_training(mode, worlds, args):
+    """End-to-end PPO throughput (collection + update) and the update's share, a few iterations."""
+    import torch
+
+    from robotmover.config import EnvConfig, override
+    from robotmover.env import MoveEnv
+    from robotmover.train.config import PPOConfig
+    from robotmover.train.runner import make_runner
+
+    env = MoveEnv(override(EnvConfig(num_envs=worlds, device=args.device, mode=mode, object=args.object), args.set))
+    ppo = PPOConfig()
+    runner = make_runner(env, ppo, log_dir=None, device=str(env.torch_device))
+    times = []
+    original = runner.logger.log
+
+    def log(**kw):
+        times.append((kw["collect_time"], kw["learn_time"]))
+        original(**kw)
+
+    runner.logger.log = log
+    runner.learn(num_learning_iterations=args.train_iterations)
+    steady = times[1:] or times  # the first iteration includes warm-up
+    collect = statistics.median(t[0] for t in steady)
+    learn = statistics.median(t[1] for t in steady)
+    steps = worlds * ppo.num_steps_per_env
+    if env.is_cuda:
+        torch.cuda.synchronize()
+    row = {"mode": mode, "worlds": worlds, "iterations": len(times), "collect_s": collect, "update_s": learn,
+           "train_steps_per_s": steps / (collect + learn), "collect_steps_per_s": steps / collect,
+           "update_share": learn / (collect + learn)}
+    env.close()
+    return row
+
+
 def check_graph(mode, worlds, args):
     """Captured and eager envs, same seed and actions: the largest observation difference."""
     import numpy as np
@@ -170,6 +204,8 @@ def main(argv=None) -> int:
     p.add_argument("--warmup", type=int, default=3)
     p.add_argument("--no-stages", action="store_true")
     p.add_argument("--check-graph", action="store_true")
+    p.add_argument("--train-iterations", type=int, default=0,
+                   help="also measure PPO training throughput over this many iterations (at the largest size)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="EnvConfig override")
     p.add_argument("--out", default=None, help="write the results as JSON here")
     args = p.parse_args(argv)
@@ -177,14 +213,18 @@ def main(argv=None) -> int:
 
     args.device = init_warp(args.device)
     card = _card(args.device)
-    rows, checks = [], []
+    rows, checks, training = [], [], []
+    sizes = [int(x) for x in args.worlds.split(",")]
     for mode in args.modes.split(","):
         if args.check_graph:
-            checks.append(check_graph(mode, min(64, int(args.worlds.split(",")[0])), args))
-        for w in (int(x) for x in args.worlds.split(",")):
+            checks.append(check_graph(mode, min(64, sizes[0]), args))
+        for w in sizes:
             rows.append(bench_case(mode, w, args))
             print(json.dumps(rows[-1]), flush=True)
-    result = {"device": args.device, "card": card, "rows": rows, "graph_checks": checks}
+        if args.train_iterations:
+            training.append(bench_training(mode, max(sizes), args))
+            print(json.dumps(training[-1]), flush=True)
+    result = {"device": args.device, "card": card, "rows": rows, "graph_checks": checks, "training": training}
     if args.out:
         with open(args.out, "w") as f:
             json.dump(result, f, indent=2)
@@ -198,6 +238,9 @@ def main(argv=None) -> int:
     for r in rows:
         if r["stages_ms"]:
             print(f"stages {r['mode']} {r['worlds']}: " + ", ".join(f"{k} {v:.3f} ms" for k, v in r["stages_ms"].items()))
+    for t in training:
+        print(f"training {t['mode']} {t['worlds']} worlds: {t['train_steps_per_s']:,.0f} env-steps/s end to end, "
+              f"collection {t['collect_steps_per_s']:,.0f}/s, update {t['update_share']:.0%} of the time")
     for c in checks:
         print(f"graph vs eager {c['mode']} {c['worlds']} worlds, {c['steps']} steps: max |obs diff| "
               f"{c['max_abs_obs_diff']:.2e} (captured: {c['graph_captured']})")
