@@ -118,9 +118,19 @@ class ResetConfig:
     """Object mass scale range (inertia scales alike)."""
     friction_scale: tuple[float, float] = (0.5, 1.5)
     """Object friction range as a multiple of the object's nominal friction."""
+    mass_constants: str = "fast"
+    """How randomized masses reach MuJoCo: 'fast' writes MuJoCo's body mass, COM and inertia for all
+    worlds (two small kernels); 'exact' also recomputes MuJoCo's derived constants (set_const:
+    subtree masses, the inverse weights that scale constraint softness), which costs ~8 ms per step
+    at 4096 worlds on an H100, about a fifth of the step. The dynamics use the new mass either way."""
     min_episode_s: float = 3.0
     """An episode starts at least this long before its clip ends [s]."""
     ik_iterations: int = 30
+
+
+    def __post_init__(self):
+        if self.mass_constants not in ("fast", "exact"):
+            raise ValueError(f"reset.mass_constants must be 'fast' or 'exact', got {self.mass_constants!r}")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -257,9 +257,12 @@ class MoveEnv:
         self.q_arm = zeros((W, 6))
         self.ik_residual = zeros(W)
         self.drawn_mass, self.drawn_friction = zeros(W), zeros(W)
-        # observations
-        self.policy_obs = zeros((W, POLICY_DIM))
-        self.critic_obs = zeros((W, CRITIC_DIM))
+        # observations, double-buffered: a step writes the set the previous step did not, so the
+        # observation a caller holds survives the next step (rsl-rl keeps the observation an action
+        # was computed from across env.step and copies it into its rollout storage afterwards)
+        self.policy_obs = [zeros((W, POLICY_DIM)), zeros((W, POLICY_DIM))]
+        self.critic_obs = [zeros((W, CRITIC_DIM)), zeros((W, CRITIC_DIM))]
+        self._cur = 0
 
         # ---- torch views (zero-copy), made once ----
         t = wp.to_torch
@@ -274,17 +277,16 @@ class MoveEnv:
         self._t_last_length = t(self.last_length)
         from tensordict import TensorDict
 
-        self._obs = TensorDict({"policy": t(self.policy_obs), "critic": t(self.critic_obs)}, batch_size=[W],
-                               device=self.torch_device)
+        self._obs = [TensorDict({"policy": t(self.policy_obs[k]), "critic": t(self.critic_obs[k])}, batch_size=[W],
+                                device=self.torch_device) for k in (0, 1)]
         self._extras = {"time_outs": self._t_time_out, "log": {}}
-        self._graph = None
+        self._graphs = None
         self._stream = wp.get_stream(dev) if self.is_cuda else None
         self._torch_stream = wp.stream_to_torch(self._stream) if self.is_cuda else None
 
         # ---- first reset of every world ----
         self.reset_mask.fill_(True)
-        self._reset_masked()
-        self._observe()
+        self._reset_and_observe()
         if self.is_cuda and cfg.cuda_graph:
             self._capture()
 
@@ -513,7 +515,12 @@ class MoveEnv:
             rc.mass_scale[0], rc.mass_scale[1], mu_lo, mu_hi],
             [m.body_mass, m.body_inv_mass, m.body_inertia, m.body_inv_inertia, m.shape_material_mu, self.drawn_mass,
              self.drawn_friction])
-        self.solver.notify_model_changed(newton.ModelFlags.BODY_INERTIAL_PROPERTIES | newton.ModelFlags.SHAPE_PROPERTIES)
+        if rc.mass_constants == "exact":
+            self.solver.notify_model_changed(newton.ModelFlags.BODY_INERTIAL_PROPERTIES
+                                             | newton.ModelFlags.SHAPE_PROPERTIES)
+        else:  # MuJoCo's mass, COM and inertia only (see ResetConfig.mass_constants)
+            self.solver._update_model_inertial_properties()
+            self.solver.notify_model_changed(newton.ModelFlags.SHAPE_PROPERTIES)
         self._launch(expand_world_mask, m.articulation_count, [self.reset_mask, m.articulation_world],
                      [self.art_mask])
         self._launch(expand_world_mask, W + 1, [self.reset_mask, None], [self.reset_mask_ext])
@@ -525,7 +532,8 @@ class MoveEnv:
             self.episode_length, self.no_contact_steps, self.track_sum, self.episode_sums, self.prev_actions,
             self.actions, self.gripper_contact])
 
-    def _observe(self):
+    def _observe(self, into: int):
+        """Observations into buffer set ``into`` (0 or 1)."""
         from robotmover.kernels.chain import reference_lookup
         from robotmover.kernels.obs import pack_observations, target_velocity
 
@@ -538,9 +546,9 @@ class MoveEnv:
             self.state0.joint_q, self.state0.joint_qd, ix.coord_count, ix.dof_count, self.motor_coord, self.motor_dof,
             self.state0.body_q, self.state0.body_qd, ix.body_count, ix.robot.root_body, ix.object.body, self.target,
             self.ref["obj_quat"], self.gripper_contact, self.robot_spec.gripper_closed, self.robot_spec.gripper_open],
-            [self.policy_obs, self.critic_obs])
+            [self.policy_obs[into], self.critic_obs[into]])
 
-    def _device_step(self):
+    def _device_step(self, into: int):
         import warp as wp
 
         from robotmover.kernels.env import advance_frames
@@ -550,24 +558,40 @@ class MoveEnv:
         self._sense()
         self._reward_and_done()
         self._reset_masked()
-        self._observe()
+        self._observe(into)
         wp.copy(self.prev_actions, self.actions)
 
     def _capture(self):
+        """One graph per observation buffer set; step() alternates them."""
         import warp as wp
 
+        graphs = []
         with wp.ScopedStream(self._stream):
-            self._device_step()  # warm-up: compiles kernels, lets the solver allocate lazily
-            with wp.ScopedCapture(device=self.wp_device, stream=self._stream) as capture:
-                self._device_step()
-        self._graph = capture.graph
-        # the warm-up and capture advanced the worlds: start over from fresh episodes
+            self._device_step(1)  # warm-up: compiles kernels, lets the solver allocate lazily
+            for into in (0, 1):
+                with wp.ScopedCapture(device=self.wp_device, stream=self._stream) as capture:
+                    self._device_step(into)
+                graphs.append(capture.graph)
+        self._graphs = graphs
+        # The warm-up stepped the worlds and drew resets: rewind the random streams to where they
+        # were before the first reset and start the same episodes an eager env starts with, and
+        # forget what the warm-up counted.
+        self.rng_counter.zero_()
+        for a in (self.nan_count, self.overflow_count, self.reason_count):
+            a.zero_()
+        self.clear_episode_stats()
         self.reset()
 
     # ------------------------------------------------------------------ VecEnv API
+    @property
+    def _graph(self):
+        return None if self._graphs is None else self._graphs[0]
+
     def get_observations(self):
-        """TensorDict with ``policy`` [num_envs, 47] and ``critic`` [num_envs, 61] (views)."""
-        return self._obs
+        """TensorDict with ``policy`` [num_envs, 47] and ``critic`` [num_envs, 61] (views).
+
+        Two buffer sets alternate: what a step returns stays valid until the step after next."""
+        return self._obs[self._cur]
 
     def step(self, actions):
         """Advance every world one control step.
@@ -584,21 +608,23 @@ class MoveEnv:
 
         if actions.shape != (self.num_envs, self.num_actions):
             raise ValueError(f"actions must have shape {(self.num_envs, self.num_actions)}, got {tuple(actions.shape)}")
+        into = 1 - self._cur
         if self.is_cuda:
             self._torch_stream.wait_stream(torch.cuda.current_stream(self.torch_device))
             with torch.cuda.stream(self._torch_stream):
                 self._t_actions.copy_(actions)
-            if self._graph is not None:
-                wp.capture_launch(self._graph, stream=self._stream)
+            if self._graphs is not None:
+                wp.capture_launch(self._graphs[into], stream=self._stream)
             else:
                 with wp.ScopedStream(self._stream):
-                    self._device_step()
+                    self._device_step(into)
             torch.cuda.current_stream(self.torch_device).wait_stream(self._torch_stream)
         else:
             self._t_actions.copy_(actions)
-            self._device_step()
+            self._device_step(into)
+        self._cur = into
         self._extras["log"] = self._log()
-        return self._obs, self._t_reward, self._t_done, self._extras
+        return self._obs[into], self._t_reward, self._t_done, self._extras
 
     def _log(self) -> dict:
         import torch
@@ -612,8 +638,6 @@ class MoveEnv:
 
     def reset(self, mask=None):
         """Reset the worlds in ``mask`` (torch/numpy bool [num_envs]; all when None) and observe."""
-        import warp as wp
-
         if mask is None:
             self.reset_mask.fill_(True)
         else:
@@ -621,11 +645,19 @@ class MoveEnv:
             if m.shape != (self.num_envs,):
                 raise ValueError(f"reset mask must have shape ({self.num_envs},), got {m.shape}")
             self.reset_mask.assign(m)
+        self._reset_and_observe()
+        return self.get_observations()
+
+    def _reset_and_observe(self, sample: bool = True):
+        """Reset the worlds in ``reset_mask`` and observe into the other buffer set."""
+        import warp as wp
+
+        into = 1 - self._cur
         ctx = wp.ScopedStream(self._stream) if self.is_cuda else _null()
         with ctx:
-            self._reset_masked()
-            self._observe()
-        return self._obs
+            self._reset_masked(sample=sample)
+            self._observe(into)
+        self._cur = into
 
     def start_episodes(self, clip, frame=None, mask=None):
         """Start new episodes on given reference clips (indices) and start frames in the masked worlds.
@@ -633,8 +665,6 @@ class MoveEnv:
         ``clip`` and ``frame`` are per-world integer arrays (or scalars); ``frame`` defaults to 0.
         Evaluation uses this to run every policy on the same reference trajectories.
         """
-        import warp as wp
-
         W = self.num_envs
         m = np.ones(W, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
         c = np.broadcast_to(np.asarray(clip, dtype=np.int64), (W,))
@@ -649,11 +679,8 @@ class MoveEnv:
         self.clip.assign(clips.astype(np.int32))
         self.frame.assign(frames.astype(np.int32))
         self.reset_mask.assign(m)
-        ctx = wp.ScopedStream(self._stream) if self.is_cuda else _null()
-        with ctx:
-            self._reset_masked(sample=False)
-            self._observe()
-        return self._obs
+        self._reset_and_observe(sample=False)
+        return self.get_observations()
 
     def clear_episode_stats(self):
         """Forget the last finished episodes' statistics (NaN until a world finishes again)."""
@@ -717,7 +744,7 @@ class MoveEnv:
         return out
 
     def close(self):
-        self._graph = None
+        self._graphs = None
 
 
 class _null:

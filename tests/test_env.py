@@ -53,12 +53,27 @@ def test_vecenv_shapes_and_dtypes(mode, sd_env, fd_env):
 
 
 def test_observations_are_zero_copy_views(sd_env):
-    """The tensors returned are views of the Warp buffers: the same storage every step."""
+    """The tensors returned are views of the Warp buffers: two observation sets alternate, the
+    reward buffer is always the same."""
     obs1, rew1, _, _ = sd_env.step(_zero(sd_env))
-    ptr = (obs1["policy"].data_ptr(), rew1.data_ptr())
-    assert obs1["policy"].data_ptr() == sd_env.policy_obs.ptr
+    assert obs1["policy"].data_ptr() in (sd_env.policy_obs[0].ptr, sd_env.policy_obs[1].ptr)
+    assert rew1.data_ptr() == sd_env.reward.ptr
     obs2, rew2, _, _ = sd_env.step(_zero(sd_env))
-    assert (obs2["policy"].data_ptr(), rew2.data_ptr()) == ptr
+    obs3, rew3, _, _ = sd_env.step(_zero(sd_env))
+    assert obs3["policy"].data_ptr() == obs1["policy"].data_ptr() != obs2["policy"].data_ptr()
+    assert rew3.data_ptr() == rew2.data_ptr() == rew1.data_ptr()
+
+
+def test_an_observation_survives_the_next_step(sd_env):
+    """rsl-rl computes an action from obs_t, steps, then stores obs_t: the step must not overwrite it."""
+    obs, *_ = sd_env.step(_zero(sd_env))
+    kept = obs["critic"].clone()
+    a = _zero(sd_env)
+    a[:, 0] = 0.5  # the next step changes the state
+    nxt, *_ = sd_env.step(a)
+    torch.testing.assert_close(obs["critic"], kept)
+    assert not torch.equal(nxt["critic"], kept)
+    assert sd_env.get_observations() is nxt
 
 
 def test_reset_puts_the_gripper_on_the_grasp_point(sd_env):
@@ -188,6 +203,16 @@ def test_randomized_mass_and_friction_land_in_the_solver(sd_env):
         first = w * ix.shape_count + sd_env.object_shape_range[0]
         g = int(np.flatnonzero(mj_geom[w] == first)[0])
         assert mj_friction[w % mj_friction.shape[0], g, 0] == pytest.approx(mu[w], rel=1e-5)
+
+
+def test_exact_mass_constants_give_the_same_masses():
+    """'exact' (MuJoCo's set_const) and 'fast' put the same drawn masses into the solver."""
+    envs = [_env(mode="sd", num_envs=2, reset=ResetConfig(mass_constants=m)) for m in ("fast", "exact")]
+    masses = [e.solver.mjw_model.body_mass.numpy() for e in envs]
+    np.testing.assert_allclose(envs[0].drawn_mass.numpy(), envs[1].drawn_mass.numpy())
+    np.testing.assert_allclose(masses[0], masses[1], rtol=1e-6)
+    with pytest.raises(ValueError, match="mass_constants"):
+        ResetConfig(mass_constants="slow")
 
 
 def test_planted_nan_resets_that_world_only(sd_env):

@@ -112,7 +112,7 @@ def bench_case(mode, worlds, args):
                                               env._sense()),
             "reward+termination": env._reward_and_done,
             "reset": env._reset_masked,
-            "observation": env._observe,
+            "observation": lambda: env._observe(0),
         }
         for name, fn in parts.items():
             env.reset_mask.fill_(False)
@@ -184,12 +184,14 @@ def check_graph(mode, worlds, args):
 
     envs = [MoveEnv(EnvConfig(num_envs=worlds, device=args.device, mode=mode, cuda_graph=g)) for g in (True, False)]
     gen = torch.Generator(device="cpu").manual_seed(1)
-    worst = 0.0
+    per_step = []
+    start = [e.get_observations()["critic"].cpu().numpy() for e in envs]
     for _ in range(args.steps):
         a = (torch.rand(worlds, envs[0].num_actions, generator=gen) - 0.5).to(envs[0].torch_device)
         outs = [e.step(a)[0]["critic"].cpu().numpy() for e in envs]
-        worst = max(worst, float(np.abs(outs[0] - outs[1]).max()))
-    return {"mode": mode, "worlds": worlds, "steps": args.steps, "max_abs_obs_diff": worst,
+        per_step.append(float(np.abs(outs[0] - outs[1]).max()))
+    return {"mode": mode, "worlds": worlds, "steps": args.steps, "start_abs_obs_diff": float(np.abs(start[0] - start[1]).max()),
+            "max_abs_obs_diff_per_step": per_step, "max_abs_obs_diff": max(per_step),
             "graph_captured": envs[0]._graph is not None}
 
 
@@ -242,8 +244,8 @@ def main(argv=None) -> int:
         print(f"training {t['mode']} {t['worlds']} worlds: {t['train_steps_per_s']:,.0f} env-steps/s end to end, "
               f"collection {t['collect_steps_per_s']:,.0f}/s, update {t['update_share']:.0%} of the time")
     for c in checks:
-        print(f"graph vs eager {c['mode']} {c['worlds']} worlds, {c['steps']} steps: max |obs diff| "
-              f"{c['max_abs_obs_diff']:.2e} (captured: {c['graph_captured']})")
+        print(f"graph vs eager {c['mode']} {c['worlds']} worlds: start {c['start_abs_obs_diff']:.1e}, per step "
+              + ", ".join(f"{d:.1e}" for d in c["max_abs_obs_diff_per_step"]) + f" (captured: {c['graph_captured']})")
     return 0
 
 

@@ -207,6 +207,7 @@ class TorchPipeline:
                 self.t[k] = v.long()
         self.W = x["W"]
         self.dev = device
+        self.down = torch.tensor([0.0, 0.0, -1.0], device=device)  # made here: no host copies in a capture
 
     def __call__(self):
         import torch
@@ -295,7 +296,7 @@ class TorchPipeline:
         e_r = _to_plane(obj_r[:, None] - agents_r[:, :, None], psi_r[:, None, None]) / P["robot_ig_scale"]
         ig = (e_h - e_r).norm(dim=-1).mean(dim=(1, 2))
         tau = t["joint_torque"].view(W, D)[:, t["motor_dof"]]
-        g_b = _qrot(torch.cat([-Xb[:, 3:6], Xb[:, 6:7]], dim=1), torch.tensor([0.0, 0.0, -1.0], device=self.dev))
+        g_b = _qrot(torch.cat([-Xb[:, 3:6], Xb[:, 6:7]], dim=1), self.down)
         terms = torch.stack([
             torch.exp(-err_c) * gate * (count > 1), torch.exp(-e_obj),
             torch.exp(-(e_obj + P["w_ee"] * (t["ref_hand_pos"] - grip).norm(dim=1))),
