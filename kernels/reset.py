@@ -208,7 +208,6 @@ def arm_ik(
     # target's azimuth brings it close for grasps to the side
     rel = target_p - wp.transform_point(X_base, shoulder)
     q[0] = wp.clamp(q[0] + wp.atan2(rel[1], rel[0]), lower[0], upper[0])
-    err_p = float(0.0)
     for it in range(iterations):
         X, p, axes = _arm_fk(X_base, q, joint_X_p, joint_X_c, joint_axis, tool)
         ep = target_p - p
@@ -216,7 +215,6 @@ def arm_ik(
         if dq[3] < 0.0:
             dq = -dq
         er = 2.0 * wp.vec3(dq[0], dq[1], dq[2]) * rot_weight
-        err_p = wp.length(ep)
         e = vec6(ep[0], ep[1], ep[2], er[0], er[1], er[2])
         J = mat66()
         for i in range(6):

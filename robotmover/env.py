@@ -335,7 +335,6 @@ class MoveEnv:
         body_q0 = model.body_q.numpy()
         root_p = body_q0[r.root_body][:3]
         self.shoulder = wp.vec3(*(body_q0[shoulder_body][:3] - root_p))  # base frame (the base starts unrotated)
-        self.shoulder_xy = self.shoulder
 
         # A solution for the nominal grasp (object straight ahead at the reach distance), found
         # once by multi-start; every reset iterates from it.
@@ -344,7 +343,7 @@ class MoveEnv:
         lo, hi = self.ik_lower.numpy(), self.ik_upper.numpy()
         starts = rng.uniform(lo, hi, size=(R, 6)).astype(np.float32)
         starts[0] = [0.0, -1.0, 1.8, 0.0, 0.0, 0.0]
-        target_xy = np.array([self.shoulder_xy[0] + self.config.reset.reach, 0.0])
+        target_xy = np.array([self.shoulder[0] + self.config.reset.reach, 0.0])
         grasp = np.asarray(g.pos)
         obj_pos = np.array([target_xy[0] - grasp[0], -grasp[1], 0.0], dtype=np.float32)
         mask = wp.full(R, True, dtype=wp.bool, device=dev)
@@ -384,8 +383,6 @@ class MoveEnv:
         return p
 
     def _physics(self):
-        import warp as wp
-
         from robotmover.kernels.action import MODE_SD, apply_actions, integrate_kinematic_base
         from robotmover.kernels.env import accumulate_overflow
 
@@ -412,7 +409,7 @@ class MoveEnv:
         from robotmover.kernels.chain import keypoint_positions, reference_lookup, robot_chain
         from robotmover.kernels.contact import contact_accumulate, contact_finalize
 
-        ix, W, m, c = self.index, self.num_envs, self.model, self.contacts
+        W, m, c = self.num_envs, self.model, self.contacts
         for a in (self.c_force_total, self.c_force_point, self.c_body_force, self.c_gripper_force,
                   self.c_collision_force, self.c_foot_force):
             a.zero_()
@@ -497,7 +494,7 @@ class MoveEnv:
         rc = cfg.reset
         self._launch(place_episodes, W, [
             self.reset_mask, seed, self.rng_counter, self.clip, self.frame, b["clip_start"], b["obj_pos"],
-            b["obj_quat"], b["pelvis_pos"], b["pelvis_heading"], _vec3(self.object_spec.grasp.pos), self.shoulder_xy,
+            b["obj_quat"], b["pelvis_pos"], b["pelvis_heading"], _vec3(self.object_spec.grasp.pos), self.shoulder,
             rc.reach, rc.pos_noise, rc.yaw_noise, self.robot_spec.stand_height, rc.height_noise],
             [self.align, self.object_pos, self.object_quat, self.base_height])
         self._launch(arm_ik, W, [

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import pathlib
 
 import numpy as np
 import pytest
@@ -12,7 +11,7 @@ import torch
 from robotmover.cli import main
 from robotmover.config import EnvConfig
 from robotmover.train.config import PPOConfig, TrainConfig
-from robotmover.train.runner import CheckpointError, Run, load_checkpoint, train
+from robotmover.train.runner import CheckpointError, load_checkpoint, train
 
 
 def _cfg(tmp_path, name="run", iterations=2, method="robotmover", **env):

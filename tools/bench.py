@@ -136,7 +136,6 @@ def bench_case(mode, worlds, args):
     if free0 is not None:
         row["device_mem_per_world_kb"] = (free0 - free1) / worlds / 1024
     env.close()
-    del env
     return row
 
 
