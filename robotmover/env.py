@@ -15,12 +15,14 @@ by :meth:`MoveEnv.diagnostics` when the caller asks.
 
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import asdict
 
 import numpy as np
 
 from robotmover.config import EnvConfig
+from robotmover.demos.geometry import quat_rotate
 from robotmover.runtime import init_warp
 
 __all__ = ["MoveEnv", "estimate_capacities"]
@@ -146,7 +148,8 @@ class MoveEnv:
         self.keypoint_offset = arr(np.array(kp_off, dtype=np.float32), wp.vec3)
         self.gripper_kp = len(self.keypoint_names) - 1
         # the robot's body scale for RL-IG: gripper -> wrist -> elbow -> shoulder -> base path length
-        kp_home = np.array([_transform_point(model.body_q.numpy()[b], o) for b, o in zip(kp_body, kp_off)])
+        body_q0 = model.body_q.numpy()
+        kp_home = np.array([quat_rotate(body_q0[b][3:7], o) + body_q0[b][:3] for b, o in zip(kp_body, kp_off)])
         path = [self.gripper_kp] + [KEYPOINTS.index(k) for k in ("wrist", "elbow", "shoulder", "base")]
         self.robot_ig_scale = float(sum(np.linalg.norm(kp_home[a] - kp_home[b]) for a, b in zip(path, path[1:])))
         self.ig_robot_kp = arr(np.array([KEYPOINTS.index(k) for k in ("base", "shoulder", "elbow")]
@@ -326,7 +329,7 @@ class MoveEnv:
         self.ik_upper = wp.array(model.joint_limit_upper.numpy()[dofs], dtype=float, device=dev)
         spec = self.object_spec
         g = spec.grasp
-        z = _quat_rotate(np.asarray(g.quat), np.array([0.0, 0.0, 1.0]))
+        z = quat_rotate(g.quat, [0.0, 0.0, 1.0])
         self.grasp_jaw = wp.vec3(*(np.asarray(g.pos) - 0.5 * g.thickness * z))
         self.grasp_quat = wp.quat(*g.quat)
         self.tool = wp.vec3(*r.gripper_offset)
@@ -475,6 +478,7 @@ class MoveEnv:
         """Reset the worlds in ``self.reset_mask`` (device-side; capturable). ``sample=False`` keeps the
         clip and start frame already in ``self.clip`` / ``self.frame``."""
         import newton
+        import warp as wp
 
         from robotmover.kernels.env import expand_world_mask
         from robotmover.kernels.reset import (
@@ -494,11 +498,11 @@ class MoveEnv:
         rc = cfg.reset
         self._launch(place_episodes, W, [
             self.reset_mask, seed, self.rng_counter, self.clip, self.frame, b["clip_start"], b["obj_pos"],
-            b["obj_quat"], b["pelvis_pos"], b["pelvis_heading"], _vec3(self.object_spec.grasp.pos), self.shoulder,
+            b["obj_quat"], b["pelvis_pos"], b["pelvis_heading"], wp.vec3(*self.object_spec.grasp.pos), self.shoulder,
             rc.reach, rc.pos_noise, rc.yaw_noise, self.robot_spec.stand_height, rc.height_noise],
             [self.align, self.object_pos, self.object_quat, self.base_height])
         self._launch(arm_ik, W, [
-            self.reset_mask, self.base_height, _identity(), self.object_pos, self.object_quat, self.grasp_jaw,
+            self.reset_mask, self.base_height, wp.transform_identity(), self.object_pos, self.object_quat, self.grasp_jaw,
             self.grasp_quat, self.ik_X_p, self.ik_X_c, self.ik_axis, self.ik_lower, self.ik_upper, self.ik_init,
             self.shoulder, self.tool, rc.ik_iterations, 0.3, 1.0e-3], [self.q_arm, self.ik_residual])
         self._launch(write_reset_state, W, [
@@ -650,7 +654,7 @@ class MoveEnv:
         import warp as wp
 
         into = 1 - self._cur
-        ctx = wp.ScopedStream(self._stream) if self.is_cuda else _null()
+        ctx = wp.ScopedStream(self._stream) if self.is_cuda else contextlib.nullcontext()
         with ctx:
             self._reset_masked(sample=sample)
             self._observe(into)
@@ -743,35 +747,6 @@ class MoveEnv:
     def close(self):
         self._graphs = None
 
-
-class _null:
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *a):
-        return False
-
-
-def _vec3(v):
-    import warp as wp
-
-    return wp.vec3(*[float(x) for x in v])
-
-
-def _identity():
-    import warp as wp
-
-    return wp.transform_identity()
-
-
-def _transform_point(X: np.ndarray, p) -> np.ndarray:
-    return _quat_rotate(np.asarray(X[3:7], dtype=np.float64), np.asarray(p, dtype=np.float64)) + X[:3]
-
-
-def _quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    u, w = q[:3], q[3]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
 
 
 def _finger_contact_angle(thickness: float, edge: float, spec) -> float:

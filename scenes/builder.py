@@ -189,7 +189,6 @@ class WorldIndex:
     robot: RobotHandles
     object: ObjectHandles
     ground_shape: int
-    keypoint_names: tuple[str, ...] = KEYPOINTS
     # per-shape tables over all worlds' shapes (global shape index)
     shape_role: np.ndarray = field(default=None, repr=False)
     """Role of every shape (ROLE_*), shape [model.shape_count], int32."""
@@ -199,13 +198,6 @@ class WorldIndex:
     """1 for gripper shapes (wrist body and finger), else 0. int32."""
     shape_foot: np.ndarray = field(default=None, repr=False)
     """Foot number (0..3 for fl, fr, hl, hr) of foot shapes, else -1. int32."""
-
-    def robot_body_global(self, world: int | np.ndarray, local: int) -> int | np.ndarray:
-        return np.asarray(world) * self.body_count + local
-
-    @property
-    def keypoint_count(self) -> int:
-        return len(self.keypoint_names)
 
     def body_path_table(self) -> np.ndarray:
         """[len(robot.bodies), CHAIN_MAX_KEYPOINTS] int32: keypoints on each body's path to the base."""

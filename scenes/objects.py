@@ -16,10 +16,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from robotmover.demos.geometry import quat_from_matrix, quat_rotate
 
 __all__ = [
     "GraspPoint",
@@ -97,7 +98,7 @@ class Part:
         """Points bounding the part in the object frame, shape [N, 3] (for extents)."""
         s = self.size
         if self.shape == "convex":
-            return _quat_rotate(np.asarray(self.quat, dtype=np.float64), self.vertices) + np.asarray(self.pos)
+            return quat_rotate(self.quat, self.vertices) + np.asarray(self.pos)
         if self.shape == "box":
             half = np.array(s)
         elif self.shape == "sphere":
@@ -108,7 +109,7 @@ class Part:
             half = np.array([s[0], s[0], s[1] + s[0]])
         signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=np.float64)
         local = signs * half
-        return _quat_rotate(np.asarray(self.quat, dtype=np.float64), local) + np.asarray(self.pos)
+        return quat_rotate(self.quat, local) + np.asarray(self.pos)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -222,17 +223,8 @@ class ObjectSpec:
         return dataclasses.replace(self, **changes)
 
 
-def _quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Rotate vectors v [..., 3] by the unit quaternion q = (x, y, z, w)."""
-    u, w = q[:3], q[3]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
-
-
 def _quat_from_matrix_cols(x, y, z) -> tuple[float, float, float, float]:
     """Quaternion (x, y, z, w) of the rotation whose columns are the given unit axes."""
-    from robotmover.demos.geometry import quat_from_matrix
-
     return tuple(float(c) for c in quat_from_matrix(np.column_stack([x, y, z])))
 
 
@@ -384,10 +376,6 @@ for _spec in (
 ):
     register_object(_spec)
 
-DEFAULT_OBJECTS = {"chair": "chair", "table": "table", "stick": "stick", "cart": "trash_cart"}
-"""The object each demonstration category trains on by default."""
-
-
 def object_names() -> list[str]:
     """Names of all registered objects."""
     return list(_REGISTRY)
@@ -401,6 +389,3 @@ def get_object(name: str) -> ObjectSpec:
         known = ", ".join(sorted(_REGISTRY))
         raise KeyError(f"unknown object {name!r}; known objects: {known}") from None
 
-
-def objects_in_category(category: str) -> Iterable[ObjectSpec]:
-    return [s for s in _REGISTRY.values() if s.category == category]

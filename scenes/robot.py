@@ -12,7 +12,6 @@ Keypoints (the nodes of the robot's Interaction Chain, the feet, the gripper) ar
 from __future__ import annotations
 
 import dataclasses
-import math
 import pathlib
 from dataclasses import dataclass, field
 
@@ -346,8 +345,3 @@ def _filter_self_collisions(builder, spec: RobotSpec, shapes, groups) -> None:
             if builder.shape_body[a] == builder.shape_body[b] or frozenset((ga, gb)) not in keep:
                 builder.add_shape_collision_filter_pair(a, b)
 
-
-def arm_reach(spec: RobotSpec | None = None) -> float:
-    """Shoulder-to-jaw reach of the default arm [m] (upper arm + forearm + wrist-to-jaw)."""
-    spec = spec or RobotSpec()
-    return 0.3385 + math.hypot(0.4033, 0.075) + spec.gripper_offset[0]

@@ -311,7 +311,8 @@ def train(cfg: TrainConfig, *, resume: str | None = None, max_minutes: float | N
         return run
 
     started = time.time()
-    elapsed_before = run.read_progress()[-1]["wall_s"] if run.read_progress() else 0.0
+    previous = run.read_progress()
+    elapsed_before = previous[-1]["wall_s"] if previous else 0.0
     budget_s = None if max_minutes is None else max_minutes * 60.0
     progress_new = not run.progress.exists()
     progress_file = run.progress.open("a", newline="") if main_rank else io.StringIO()
