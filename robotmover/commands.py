@@ -171,6 +171,7 @@ def command_bank(object_name: str, seconds: float, placements: Sequence[Placemen
         object_name=spec.name, dt=dt, two_arm=template.two_arm,
         ig_scale=np.full(n, template.ig_scale[0], dtype=np.float32),
         active_arm=np.full(n, template.active_arm[0], dtype=np.int32),
+        two_arm_style=np.full(n, template.two_arm_style[0], dtype=np.int32),
         **{f: np.ascontiguousarray(np.concatenate(v), dtype=np.float32) for f, v in fields.items()})
     bank.validate()
     return bank

@@ -3,7 +3,8 @@
 Sub-commands::
 
     robotmover demos generate --object chair --count 50 --seed 0 --out chair.npz
-    robotmover demos generate --object coffee_table --two-arm both --out coffee_table.npz
+    robotmover demos generate --object coffee_table --two-arm symmetric --out two_arm_symmetric.npz
+    robotmover demos import-omomo train_diffusion_manip_seq_joints24.p --objects table --two-arm asymmetric --out omomo_asym.npz
     robotmover demos import-omomo train_diffusion_manip_seq_joints24.p --out omomo_{category}.npz
     robotmover demos inspect chair.npz
     robotmover demos plot chair.npz --out chair.png
@@ -90,10 +91,18 @@ def _import_omomo(args) -> int:
         raise _UsageError(f"--heading must be demonstrator or mesh, got {args.heading!r}")
     if args.bank_two_arm not in TWO_ARM_CHOICES:
         raise _UsageError(f"--bank-two-arm must be one of {', '.join(TWO_ARM_CHOICES)}, got {args.bank_two_arm!r}")
+    if args.two_arm not in (None, "symmetric", "asymmetric"):
+        raise _UsageError(f"--two-arm must be symmetric or asymmetric, got {args.two_arm!r}")
     for cat in cats if "{category}" in args.out else cats[:1]:
         check_writable(args.out.replace("{category}", cat), what="--out", suffixes=(".npz",))
     demos, report = load_omomo(args.paths, fps=args.fps, categories=cats, heading=args.heading)
     print(report.format())
+    if args.two_arm is not None:  # keep the two-arm clips of one labelled set (the synthetic sets' labels)
+        from robotmover.demos.processing import TWO_ARM_STYLES, process_demo
+
+        kept = [d for d in demos if TWO_ARM_STYLES[process_demo(d).two_arm_style] == args.two_arm]
+        print(f"--two-arm {args.two_arm}: kept {len(kept)} of {len(demos)} sequences")
+        demos = kept
     if not demos:
         raise ValueError("no sequences imported (see the report above)")
     by_cat: dict[str, list] = {}
@@ -128,14 +137,15 @@ def _range(a: np.ndarray) -> str:
 
 @_handler("inspect")
 def _inspect(args) -> int:
-    from robotmover.demos.processing import ARM_NAMES
+    from robotmover.demos.processing import ARM_NAMES, TWO_ARM_STYLES
 
     demos, bank = _bank_of(args.file)
     by_name = {d.name: d for d in demos}
     name_w = max(4, *(len(n) for n in bank.clip_names))
     obj_w = max(6, *(len(n) for n in bank.clip_object_names))
     native = sorted({f"{d.fps:g}" for d in demos})
-    print(f"{args.file}: {bank.summary()}; native rate {', '.join(native)} Hz; two-arm chains: {bank.two_arm}")
+    print(f"{args.file}: {bank.summary()}; native rate {', '.join(native)} Hz; two-arm chains: {bank.two_arm}; "
+          f"two-arm set: {bank.two_arm_set}")
     header = (f"{'clip':<{name_w}}  {'object':<{obj_w}}  {'arm':<5}  {'dur[s]':>6}  {'frames':>6}  {'speed[m/s]':>10}  "
               f"{'vx[m/s]':>12}  {'vy[m/s]':>12}  {'yaw[rad/s]':>12}  {'contact':>7}  mode")
     print(header)
@@ -156,8 +166,8 @@ def _inspect(args) -> int:
             continue
         demo = by_name[bank.clip_names[c]]
         mode = str(demo.meta.get("motion_mode") or demo.source.split(":")[0])  # synthetic mode, or 'omomo'
-        if "two_arm_style" in demo.meta:
-            mode += f"/{demo.meta['two_arm_style']}"
+        if int(bank.two_arm_style[c]):
+            mode += f"/{TWO_ARM_STYLES[int(bank.two_arm_style[c])]}"
         n = int(bank.clip_length[c])
         print(f"{bank.clip_names[c]:<{name_w}}  {bank.clip_object_names[c]:<{obj_w}}  "
               f"{ARM_NAMES[int(bank.active_arm[c])]:<5}  {(n - 1) * bank.dt:6.2f}  {n:6d}  {speed.max():10.2f}  "
@@ -231,6 +241,8 @@ def register(subparsers) -> argparse.ArgumentParser:
                    help="object frame: demonstrator (default; re-based to face away from the person) | mesh")
     o.add_argument("--bank-two-arm", default="aggregate",
                    help="chain of two-arm clips in the bank: aggregate (default) | left | right")
+    o.add_argument("--two-arm", default=None,
+                   help="keep only two-arm sequences labelled symmetric | asymmetric (the synthetic sets' labels)")
     o.set_defaults(func=_import_omomo)
 
     i = sub.add_parser("inspect", help="summarise a demonstration file",

@@ -48,8 +48,12 @@ __all__ = [
     "IG_KEYPOINTS",
     "ProcessedClip",
     "ReferenceBank",
+    "SYMMETRY_TOL",
     "TWO_ARM_CHOICES",
+    "TWO_ARM_NONE",
+    "TWO_ARM_STYLES",
     "aggregate_chains",
+    "classify_two_arm",
     "arm_chain_nodes",
     "build_reference_bank",
     "contact_fractions",
@@ -69,6 +73,17 @@ IG_KEYPOINTS: tuple[str, ...] = ("pelvis", "shoulder", "elbow", "hand", "feet_mi
 
 TWO_ARM_CHOICES: tuple[str, ...] = ("aggregate", "left", "right")
 """How a two-arm clip gives its single bank chain: node-wise midpoint, or one arm's chain."""
+
+TWO_ARM_STYLES: tuple[str, ...] = ("none", "symmetric", "asymmetric")
+"""``two_arm_style`` codes of a clip: 0 one-arm clip, 1 symmetric (the hands mirror each other
+about the object's x axis), 2 asymmetric (each arm has its own role)."""
+TWO_ARM_NONE = 0
+
+SYMMETRY_TOL = 0.04
+"""Largest median distance [m] between the left hand and the mirrored right hand (object frame,
+frames with both hands in contact) of a clip classified symmetric. Synthetic symmetric clips
+mirror exactly (0 m); asymmetric ones differ by at least 0.05 m (one hand 5-15 cm further along
+the object or on another edge)."""
 
 ARM_LEFT, ARM_RIGHT, ARM_BOTH = 0, 1, 2
 ARM_NAMES: tuple[str, ...] = ("left", "right", "both")
@@ -172,6 +187,43 @@ def aggregate_chains(left: np.ndarray, right: np.ndarray) -> np.ndarray:
     return 0.5 * (np.asarray(left, dtype=np.float64) + np.asarray(right, dtype=np.float64))
 
 
+def classify_two_arm(arm_chain_nodes, obj_quat, arm_contact, *, dominant: str | None = None,
+                     label: str | None = None) -> int:
+    """The ``TWO_ARM_STYLES`` code of one clip.
+
+    A stored label (a synthetic clip's ``meta["two_arm_style"]``) wins; a clip whose dominant arm
+    is not 'both' is a one-arm clip (0); otherwise the clip is symmetric when, over the frames with
+    both hands in contact, the median distance between the left hand and the right hand mirrored
+    about the object's x axis (object frame) is below :data:`SYMMETRY_TOL`, else asymmetric. This
+    is how OMOMO two-arm clips, which carry no label, land in the same sets as synthetic ones.
+
+    Args:
+        arm_chain_nodes: both arms' chains (0 left, 1 right; node 0 object root, node 1 hand), [N, 2, K, 3].
+        obj_quat: object orientation (x, y, z, w), [N, 4].
+        arm_contact: per-hand contact, [N, 2].
+        dominant: the clip's dominant arm ('left', 'right', 'both'); None: 'both' when both hands touch.
+        label: a stored style ('symmetric' / 'asymmetric'), or None.
+    """
+    from robotmover.geometry import quat_rotate
+
+    if label is not None:
+        if label not in TWO_ARM_STYLES[1:]:
+            raise ValueError(f"two_arm_style must be one of {TWO_ARM_STYLES[1:]}, got {label!r}")
+        return TWO_ARM_STYLES.index(label)
+    contact = np.asarray(arm_contact) > 0.5
+    both = contact.all(axis=1)
+    if dominant is None:
+        dominant = "both" if both.any() else "left"
+    if dominant != "both" or not both.any():
+        return TWO_ARM_NONE
+    nodes = np.asarray(arm_chain_nodes, dtype=np.float64)[both]
+    q_inv = np.asarray(obj_quat, dtype=np.float64)[both] * np.array([-1.0, -1.0, -1.0, 1.0])
+    left = quat_rotate(q_inv, nodes[:, 0, 1] - nodes[:, 0, 0])
+    right = quat_rotate(q_inv, nodes[:, 1, 1] - nodes[:, 1, 0]) * np.array([1.0, -1.0, 1.0])
+    asym = float(np.median(np.linalg.norm(left - right, axis=-1)))
+    return TWO_ARM_STYLES.index("symmetric" if asym < SYMMETRY_TOL else "asymmetric")
+
+
 @dataclass(frozen=True, kw_only=True, eq=False)
 class ProcessedClip:
     """One demonstration at the control rate with everything the environment references (float64)."""
@@ -186,6 +238,8 @@ class ProcessedClip:
     """Dominant arm of the demonstration: 'left', 'right' or 'both'."""
     active_arm: int
     """Which chain the bank uses: 0 left, 1 right, 2 both aggregated."""
+    two_arm_style: int
+    """``TWO_ARM_STYLES`` code: 0 one-arm clip, 1 symmetric, 2 asymmetric."""
     obj_pos: np.ndarray
     """Object root position, world [m], [N, 3]."""
     obj_quat: np.ndarray
@@ -270,9 +324,11 @@ def process_demo(demo: Demonstration, *, dt: float = CONTROL_DT, two_arm: str = 
     pelvis = kp[:, KEYPOINT_INDEX["pelvis"]]
     ig = np.stack([pelvis, nodes[:, 4], nodes[:, 3], nodes[:, 1], feet_mid], axis=1)
     path = np.linalg.norm(np.diff(nodes[:, 1:], axis=1), axis=-1).sum(axis=1)
+    style = classify_two_arm(arm_nodes, quat, arm_contact, dominant=dominant,
+                             label=demo.meta.get("two_arm_style") if dominant == "both" else None)
     return ProcessedClip(
         name=demo.name, category=demo.category, object_name=demo.object_name, source=demo.source, dt=float(dt),
-        dominant=dominant, active_arm=active, obj_pos=pos, obj_quat=quat, obj_heading=heading,
+        dominant=dominant, active_arm=active, two_arm_style=style, obj_pos=pos, obj_quat=quat, obj_heading=heading,
         obj_lin_vel=lin_vel, obj_ang_vel=ang_vel, target_vel=target_vel, chain_nodes=nodes, chain_dirs=dirs,
         arm_chain_nodes=arm_nodes, arm_chain_dirs=arm_dirs, arm_contact=arm_contact, contact=contact,
         hand_pos=nodes[:, 1].copy(), pelvis_pos=pelvis.copy(), pelvis_heading=r.pelvis_heading.copy(),
@@ -308,6 +364,7 @@ BANK_CLIP_FIELDS: dict[str, str] = {
     "clip_length": "int32",
     "ig_scale": "float32",
     "active_arm": "int32",
+    "two_arm_style": "int32",
 }
 """Per-clip arrays of a :class:`ReferenceBank` (leading dim C): name -> dtype."""
 
@@ -371,6 +428,8 @@ class ReferenceBank:
     """Per-clip body scale for normalising IG edges [m], [C]."""
     active_arm: np.ndarray
     """Arm of the bank chain per clip, int32 [C]: 0 left, 1 right, 2 both aggregated."""
+    two_arm_style: np.ndarray
+    """Two-arm label per clip, int32 [C]: ``TWO_ARM_STYLES`` code (0 one-arm, 1 symmetric, 2 asymmetric)."""
     arm_chain_nodes: np.ndarray
     """Left (0) and right (1) arm chains, world [m], [F, 2, 6, 3] (two-robot mode)."""
     arm_chain_dirs: np.ndarray
@@ -385,6 +444,60 @@ class ReferenceBank:
     @property
     def num_frames(self) -> int:
         return int(self.obj_pos.shape[0])
+
+    @property
+    def two_arm_set(self) -> str:
+        """The bank's two-arm label: 'symmetric' or 'asymmetric' when every clip is a two-arm clip of
+        that style, 'one-arm' when none is, else 'mixed'."""
+        styles = set(np.asarray(self.two_arm_style).tolist())
+        if styles == {TWO_ARM_NONE}:
+            return "one-arm"
+        if len(styles) == 1:
+            return TWO_ARM_STYLES[styles.pop()]
+        return "mixed"
+
+    def require_two_arm(self, clips=None, *, what: str = "two-arm training") -> None:
+        """Refuse a clip set without both hands' chains: every clip (of ``clips``, indices; all when
+        None) must be a two-arm clip (``two_arm_style`` != 0) with both hands in contact somewhere.
+
+        Raises:
+            ValueError: one line naming the first clip without both hands' chains.
+        """
+        ids = range(self.num_clips) if clips is None else [int(c) for c in clips]
+        for c in ids:
+            sl = self.clip_slice(c)
+            both = (self.arm_contact[sl] > 0.5).all(axis=1).any()
+            if int(self.two_arm_style[c]) == TWO_ARM_NONE or not both:
+                raise ValueError(f"{what} needs clips with both hands' chains, but clip {self.clip_names[c]!r} of the "
+                                 f"{self.category} bank is a one-arm demonstration (its set is {self.two_arm_set}); "
+                                 "use a two-arm set (--demos two-arm-symmetric | two-arm-asymmetric)")
+
+    def with_chain(self, chain: str) -> "ReferenceBank":
+        """A copy whose bank chain (``chain_nodes``, ``chain_dirs``, ``hand_pos``, ``contact``, the
+        IG arm keypoints) is rebuilt from both arms' chains: 'aggregate' (node-wise midpoint, paper eq.
+        two_arms), 'left' or 'right'. Only for two-arm banks (:meth:`require_two_arm`)."""
+        if chain not in TWO_ARM_CHOICES:
+            raise ValueError(f"chain must be one of {TWO_ARM_CHOICES}, got {chain!r}")
+        self.require_two_arm(what=f"the {chain} chain")
+        arm = self.arm_chain_nodes.astype(np.float64)
+        if chain == "aggregate":
+            nodes = aggregate_chains(arm[:, 0], arm[:, 1])
+            contact = (self.arm_contact > 0.5).any(axis=1)
+        else:
+            a = ARM_LEFT if chain == "left" else ARM_RIGHT
+            nodes, contact = arm[:, a], self.arm_contact[:, a] > 0.5
+        ig = self.ig_agent_kp.astype(np.float64).copy()
+        ig[:, 1], ig[:, 2], ig[:, 3] = nodes[:, 4], nodes[:, 3], nodes[:, 1]
+        path = np.linalg.norm(np.diff(nodes[:, 1:], axis=1), axis=-1).sum(axis=1)
+        scale = np.array([np.median(path[self.clip_slice(c)]) for c in range(self.num_clips)], dtype=np.float32)
+        out = dataclasses.replace(
+            self, two_arm=chain, chain_nodes=_f32(nodes),
+            chain_dirs=_f32(chain_dirs_from_nodes(nodes, self.obj_heading.astype(np.float64))),
+            hand_pos=_f32(nodes[:, 1]), contact=_f32(contact), ig_agent_kp=_f32(ig), ig_scale=scale,
+            active_arm=np.full(self.num_clips, ARM_BOTH if chain == "aggregate" else
+                               (ARM_LEFT if chain == "left" else ARM_RIGHT), dtype=np.int32))
+        out.validate()
+        return out
 
     def clip_slice(self, clip: int) -> slice:
         """Rows of clip ``clip`` in the per-frame arrays."""
@@ -464,6 +577,8 @@ class ReferenceBank:
             raise ValueError("reference bank: ig_scale must be finite and > 0")
         if not self.dt > 0:
             raise ValueError(f"reference bank: dt must be > 0, got {self.dt}")
+        if not np.all(np.isin(self.two_arm_style, range(len(TWO_ARM_STYLES)))):
+            raise ValueError(f"reference bank: two_arm_style values must be codes of {TWO_ARM_STYLES}")
         if self.two_arm not in TWO_ARM_CHOICES:
             raise ValueError(f"reference bank: two_arm must be one of {TWO_ARM_CHOICES}, got {self.two_arm!r}")
 
@@ -554,6 +669,7 @@ def build_reference_bank(demos, *, two_arm: str = "aggregate", dt: float = CONTR
         object_name=uniq[0] if len(uniq) == 1 else ",".join(uniq), dt=float(dt), two_arm=two_arm,
         ig_scale=np.array([c.ig_scale for c in clips], dtype=np.float32),
         active_arm=np.array([c.active_arm for c in clips], dtype=np.int32),
+        two_arm_style=np.array([c.two_arm_style for c in clips], dtype=np.int32),
         **arrays,
     )
     bank.validate()

@@ -20,7 +20,8 @@ array                                 shape / dtype      meaning
 ``demo_contact``                      [sum T, 2] u1      (left, right) contact
 ``demo_pelvis_heading``               [sum T] f8         demonstrator heading [rad]
 ``has_bank``                          bool               whether ``bank_*`` arrays follow
-``bank_<field>``                      see ReferenceBank  every bank array, e.g. ``bank_chain_dirs``
+``bank_<field>``                      see ReferenceBank  every bank array, e.g. ``bank_chain_dirs``,
+                                                        ``bank_two_arm_style`` (per-clip label; computed when absent)
 ``bank_clip_names`` / ``..._object_names``  [C] str
 ``bank_category`` / ``bank_object_name`` / ``bank_two_arm``  str;  ``bank_dt``  f8
 ``generator``                         str (JSON)         how a cached synthetic set was made, or ""
@@ -50,6 +51,8 @@ __all__ = [
     "default_reference_bank",
     "load_demos",
     "load_reference_bank",
+    "NAMED_SETS",
+    "named_reference_bank",
     "save_demos",
 ]
 
@@ -185,12 +188,34 @@ def _open(path) -> tuple[Path, np.lib.npyio.NpzFile]:
     return path, z
 
 
+def _two_arm_labels(z, kwargs: dict) -> np.ndarray:
+    """Two-arm labels of a file written before banks stored them: a clip's stored meta label, else
+    classified from the bank's arm chains (:func:`~robotmover.demos.processing.classify_two_arm`)."""
+    from robotmover.demos.processing import ARM_NAMES, classify_two_arm
+
+    starts, lengths = kwargs["clip_start"], kwargs["clip_length"]
+    metas = [json.loads(str(m)) for m in z["demo_meta"]] if "demo_meta" in z.files else [{}] * len(starts)
+    out = np.zeros(len(starts), dtype=np.int32)
+    for c, (s, n) in enumerate(zip(starts, lengths)):
+        sl = slice(int(s), int(s) + int(n))
+        both = (kwargs["arm_contact"][sl] > 0.5).all(axis=1)
+        dominant = "both" if (ARM_NAMES[int(kwargs["active_arm"][c])] == "both" or both.mean() >= 0.2) else "left"
+        label = metas[c].get("two_arm_style") if c < len(metas) and dominant == "both" else None
+        out[c] = classify_two_arm(kwargs["arm_chain_nodes"][sl], kwargs["obj_quat"][sl], kwargs["arm_contact"][sl],
+                                  dominant=dominant, label=label)
+    return out
+
+
 def _read_bank(z, path: Path) -> ReferenceBank | None:
     if not bool(z["has_bank"]):
         return None
-    names = [f"bank_{f}" for f in list(BANK_FRAME_FIELDS) + list(BANK_CLIP_FIELDS)] + list(_BANK_SCALARS)
-    _require(z, path, names)
-    kwargs = {f: np.ascontiguousarray(z[f"bank_{f}"]) for f in list(BANK_FRAME_FIELDS) + list(BANK_CLIP_FIELDS)}
+    optional = {"two_arm_style"}  # written since the two-arm sets; older files get it computed on read
+    names = [f"bank_{f}" for f in list(BANK_FRAME_FIELDS) + list(BANK_CLIP_FIELDS) if f not in optional]
+    _require(z, path, names + list(_BANK_SCALARS))
+    kwargs = {f: np.ascontiguousarray(z[f"bank_{f}"]) for f in list(BANK_FRAME_FIELDS) + list(BANK_CLIP_FIELDS)
+              if f"bank_{f}" in z.files}
+    if "two_arm_style" not in kwargs:
+        kwargs["two_arm_style"] = _two_arm_labels(z, kwargs)
     bank = ReferenceBank(
         clip_names=[str(s) for s in z["bank_clip_names"]],
         clip_object_names=[str(s) for s in z["bank_clip_object_names"]],
@@ -273,15 +298,36 @@ def cache_root() -> Path:
     return Path(base) / "demos"
 
 
-def _generator_key(name: str, seed: int, count: int, two_arm: str) -> dict:
+def _generator_key(name: str, seed: int, count: int, two_arm: str, style: str = "both") -> dict:
     from robotmover.demos.synthetic import GENERATOR_VERSION
 
-    return {"object": name, "seed": int(seed), "count": int(count), "two_arm": two_arm,
-            "generator_version": GENERATOR_VERSION, "format_version": FORMAT_VERSION}
+    key = {"object": name, "seed": int(seed), "count": int(count), "two_arm": two_arm,
+           "generator_version": GENERATOR_VERSION, "format_version": FORMAT_VERSION}
+    if style != "both":
+        key["style"] = style
+    return key
+
+
+NAMED_SETS: dict[str, tuple[str, str]] = {
+    "two-arm-symmetric": ("coffee_table", "symmetric"),
+    "two-arm-asymmetric": ("coffee_table", "asymmetric"),
+    "two-arm-mixed": ("coffee_table", "both"),
+}
+"""Default demonstration sets by name (``EnvConfig.demos`` / ``--demos`` take these as well as files):
+the synthetic two-arm coffee-table clips, symmetric, asymmetric or both alternating."""
+
+
+def named_reference_bank(name: str, *, seed: int = 0, count: int | None = None, cache_dir=None) -> ReferenceBank:
+    """The cached default set called ``name`` (a key of :data:`NAMED_SETS`), generated on first use."""
+    try:
+        obj, style = NAMED_SETS[name]
+    except KeyError:
+        raise ValueError(f"unknown demonstration set {name!r}; named sets: {', '.join(NAMED_SETS)}") from None
+    return default_reference_bank(obj, seed=seed, count=count, style=style, cache_dir=cache_dir)
 
 
 def default_demo_file(category: str = "chair", *, seed: int = 0, count: int | None = None,
-                      two_arm: str = "aggregate", cache_dir=None) -> Path:
+                      two_arm: str = "aggregate", style: str = "both", cache_dir=None) -> Path:
     """Path of the cached default synthetic set, generating it when missing or stale.
 
     Args:
@@ -290,10 +336,11 @@ def default_demo_file(category: str = "chair", *, seed: int = 0, count: int | No
         seed: generator seed.
         count: number of clips (default: 50 chair, 30 table, 40 stick, 20 coffee_table).
         two_arm: bank chain of two-arm clips: 'aggregate', 'left' or 'right'.
+        style: two-arm clips' style (``coffee_table``): 'symmetric', 'asymmetric' or 'both' (alternating).
         cache_dir: directory to use instead of :func:`cache_root`.
 
     Returns:
-        The file ``<cache>/<category>-seed<seed>-n<count>-<two_arm>-v<format>.<generator>.npz``.
+        The file ``<cache>/<category>[-<style>]-seed<seed>-n<count>-<two_arm>-v<format>.<generator>.npz``.
     """
     from robotmover.demos.synthetic import DEFAULT_COUNTS, GENERATOR_VERSION, SYNTHETIC_OBJECTS, generate_demos
 
@@ -303,12 +350,19 @@ def default_demo_file(category: str = "chair", *, seed: int = 0, count: int | No
         raise ValueError(f"unknown default demonstration set {category!r}; expected one of {SYNTHETIC_OBJECTS}")
     if two_arm not in TWO_ARM_CHOICES:
         raise ValueError(f"two_arm must be one of {TWO_ARM_CHOICES}, got {two_arm!r}")
+    from robotmover.demos.synthetic import TWO_ARM_MODES, TWO_ARM_OBJECTS
+
+    if style not in TWO_ARM_MODES:
+        raise ValueError(f"style must be one of {TWO_ARM_MODES}, got {style!r}")
+    if style != "both" and category not in TWO_ARM_OBJECTS:
+        raise ValueError(f"a two-arm style applies to two-arm sets ({', '.join(TWO_ARM_OBJECTS)}), not {category!r}")
     count = DEFAULT_COUNTS[category] if count is None else int(count)
     if count < 1:
         raise ValueError(f"count must be >= 1, got {count}")
-    key = _generator_key(category, seed, count, two_arm)
+    key = _generator_key(category, seed, count, two_arm, style)
     root = Path(cache_dir) if cache_dir is not None else cache_root()
-    path = root / f"{category}-seed{seed}-n{count}-{two_arm}-v{FORMAT_VERSION}.{GENERATOR_VERSION}.npz"
+    tag = category if style == "both" else f"{category}-{style}"
+    path = root / f"{tag}-seed{seed}-n{count}-{two_arm}-v{FORMAT_VERSION}.{GENERATOR_VERSION}.npz"
     if path.is_file():
         try:
             with np.load(path, allow_pickle=False) as z:
@@ -317,18 +371,18 @@ def default_demo_file(category: str = "chair", *, seed: int = 0, count: int | No
                     return path
         except (DemoFileError, OSError, ValueError, zipfile.BadZipFile, EOFError):
             pass  # stale or corrupt: regenerate below
-    demos = generate_demos(category, count, seed=seed)
+    demos = generate_demos(category, count, seed=seed, two_arm=style)
     bank = build_reference_bank(demos, two_arm=two_arm)
     return save_demos(path, demos, bank, generator=key)
 
 
 def default_reference_bank(category: str = "chair", *, seed: int = 0, count: int | None = None,
-                           two_arm: str = "aggregate", cache_dir=None) -> ReferenceBank:
+                           two_arm: str = "aggregate", style: str = "both", cache_dir=None) -> ReferenceBank:
     """The default synthetic reference bank of a category, generated once and cached.
 
     See :func:`default_demo_file` for the arguments. No download is needed: the set is
     generated deterministically from ``seed`` and cached under
     ``${ROBOTMOVER_CACHE:-~/.cache/robotmover}/demos/``.
     """
-    return load_reference_bank(default_demo_file(category, seed=seed, count=count, two_arm=two_arm,
+    return load_reference_bank(default_demo_file(category, seed=seed, count=count, two_arm=two_arm, style=style,
                                                  cache_dir=cache_dir))
