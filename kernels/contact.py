@@ -22,7 +22,7 @@ from __future__ import annotations
 import warp as wp
 
 __all__ = ["ROLE_GROUND", "ROLE_NONE", "ROLE_OBJECT", "ROLE_ROBOT", "Contact", "ContactResult", "ContactShapes",
-           "ContactSums", "contact_accumulate", "contact_finalize"]
+           "ContactSums", "combine_robots", "contact_accumulate", "contact_finalize"]
 
 # Shape roles (the world builder fills ``shape_role`` with these).
 ROLE_NONE = 0
@@ -172,6 +172,25 @@ def contact_finalize(
     out.collision[world, robot] = wp.where(sums.collision_force[world, robot] > force_min, 1, 0)
     for k in range(sums.foot_force.shape[2]):
         out.foot_contact[world, robot, k] = wp.where(sums.foot_force[world, robot, k] > force_min, 1, 0)
+
+
+@wp.kernel(enable_backward=False)
+def combine_robots(
+    gripper_contact: wp.array2d[wp.int32],  # [world_count, robot_count]
+    collision_force: wp.array2d[float],  # [world_count, robot_count] [N]
+    # output
+    all_contact: wp.array[wp.int32],  # [world_count] 1: every robot's gripper holds the object
+    collision_max: wp.array[float],  # [world_count] the largest robot's collision force [N]
+):
+    """A world's contact as its terminations read it when it holds several robots (dim world_count)."""
+    world = wp.tid()
+    c = int(1)
+    f = float(0.0)
+    for r in range(gripper_contact.shape[1]):
+        c = wp.min(c, gripper_contact[world, r])
+        f = wp.max(f, collision_force[world, r])
+    all_contact[world] = c
+    collision_max[world] = f
 
 
 class Contact:

@@ -8,6 +8,7 @@ the step's resets take, and the statistics of each world's last finished episode
 
 from __future__ import annotations
 
+import numpy as np
 import warp as wp
 
 from .state import WorldState, body_pose
@@ -89,9 +90,10 @@ def _tilt(q: wp.quat) -> float:
 @wp.kernel(enable_backward=False)
 def terminations(
     state: WorldState,
-    gripper_contact: wp.array[wp.int32],  # [world_count]
-    collision_force: wp.array[float],  # [world_count] object vs non-gripper robot bodies [N]
+    gripper_contact: wp.array[wp.int32],  # [world_count] (several robots: every robot holds)
+    collision_force: wp.array[float],  # [world_count] object vs non-gripper robot bodies [N] (several: the largest)
     clip_length: wp.array[wp.int32],  # [clip_count]
+    robot_roots: wp.array[wp.int32],  # [robot_count] world-local root body of each robot (fallen: any of them)
     params: TerminationParams,
     # output
     reward: wp.array[float],  # zeroed in worlds whose state is not finite
@@ -122,9 +124,13 @@ def terminations(
             bits = _end(bits, _DROPPED, reason_count)
         if params.end_on_collision != 0 and collision_force[world] > params.collision_force_max:
             bits = _end(bits, _COLLISION, reason_count)
-        Xb = body_pose(state, world, state.robot_root)
-        low = params.base_height_min > 0.0 and wp.transform_get_translation(Xb)[2] < params.base_height_min
-        if _tilt(wp.transform_get_rotation(Xb)) > params.base_tilt_max or low:
+        fallen = int(0)
+        for r in range(robot_roots.shape[0]):  # any robot of the world
+            Xb = body_pose(state, world, robot_roots[r])
+            low = params.base_height_min > 0.0 and wp.transform_get_translation(Xb)[2] < params.base_height_min
+            if _tilt(wp.transform_get_rotation(Xb)) > params.base_tilt_max or low:
+                fallen = 1
+        if fallen != 0:
             bits = _end(bits, _FALLEN, reason_count)
         if _tilt(wp.transform_get_rotation(body_pose(state, world, state.object_body))) > params.object_tilt_max:
             bits = _end(bits, _TIPPED, reason_count)
@@ -211,7 +217,8 @@ class Episode:
         params: the termination limits; ``dt`` the control period [s].
     """
 
-    def __init__(self, world_count: int, term_count: int, clip_length, params: TerminationParams, dt: float, device):
+    def __init__(self, world_count: int, term_count: int, clip_length, params: TerminationParams, dt: float, device,
+                 robot_roots=None):
         W = world_count
         z = lambda shape, dtype=float: wp.zeros(shape, dtype=dtype, device=device)  # noqa: E731
         nan = lambda shape: wp.full(shape, float("nan"), dtype=float, device=device)  # noqa: E731
@@ -225,6 +232,9 @@ class Episode:
         self.reason_count = z(len(REASONS) + 1, wp.int32)  # per reason, then all episodes
         self.nan_count = z(1, wp.int32)
         self.clip_length, self.params, self.dt, self.device, self.world_count = clip_length, params, dt, device, W
+        # the robots whose fall ends an episode; None: the state's one robot (``WorldState.robot_root``)
+        self.robot_roots = None if robot_roots is None else wp.array(
+            np.asarray(robot_roots, dtype=np.int32), dtype=wp.int32, device=device)
 
     def advance(self):
         """One control step further into every world's clip."""
@@ -232,8 +242,11 @@ class Episode:
 
     def launch(self, state: WorldState, gripper_contact, collision_force, reward, episode_sums, track_sum):
         """Terminations (and the NaN guard) of this step, then the finished episodes' statistics."""
+        if self.robot_roots is None:
+            self.robot_roots = wp.array(np.array([state.robot_root], dtype=np.int32), dtype=wp.int32,
+                                        device=self.device)
         wp.launch(terminations, dim=self.world_count, device=self.device, inputs=[
-            state, gripper_contact, collision_force, self.clip_length, self.params],
+            state, gripper_contact, collision_force, self.clip_length, self.robot_roots, self.params],
             outputs=[reward, self.ep, self.nan_count, self.reason_count])
         wp.launch(finish_episodes, dim=self.world_count, device=self.device, inputs=[
             self.ep, self.clip_length, self.params.max_episode_length, self.dt, episode_sums, track_sum],

@@ -22,7 +22,7 @@ import functools
 import numpy as np
 import warp as wp
 
-from .geometry import quat_from_yaw, rotate_z
+from .geometry import heading_of, quat_from_yaw, rotate_z
 from .reference import BankArrays
 
 __all__ = [
@@ -33,11 +33,15 @@ __all__ = [
     "Placement",
     "Reset",
     "ResetPose",
+    "ResetRobots",
+    "RobotPlaceParams",
     "arm_ik_kernel",
     "place_episodes",
+    "place_robots",
     "randomize_objects",
     "sample_episodes",
     "write_reset_state",
+    "write_robot_state",
 ]
 
 
@@ -388,6 +392,112 @@ def randomize_objects(
     friction_out[world] = mu
 
 
+@wp.struct
+class RobotPlaceParams:
+    """Where one robot of a two-robot world grasps and stands (static, one per robot slot)."""
+
+    grasp_pos: wp.vec3  # the object's grasp, object frame [m]; a robot's grasp slides along y from it
+    grasp_jaw: wp.vec3  # the jaw point at that grasp, object frame [m]
+    shoulder_xy: wp.vec3  # the robot's shoulder in its base frame (z ignored) [m]
+    reach: float  # horizontal shoulder-to-grasp distance [m]
+    side: float  # +1: this robot takes the object's +y half (the left hand), -1 the -y half (the right)
+    y_min: float  # |grasp y| at least this [m] (half the smallest spacing of the two grasps)
+    y_max: float  # |grasp y| at most this [m] (the grasped edge's half length less a margin)
+    splay: float  # the robot's yaw away from the other robot [rad]
+
+
+@wp.kernel(enable_backward=False)
+def place_robots(
+    mask: wp.array[wp.bool],
+    clip: wp.array[wp.int32],
+    frame: wp.array[wp.int32],
+    bank: BankArrays,  # the object's reference (any arm's bank: the object fields are shared)
+    hand_pos: wp.array[wp.vec3],  # [frame_count] this robot's arm's hand, demonstration coordinates [m]
+    align: wp.array[wp.vec3],  # [world_count] (dx, dy, dyaw) demonstration -> world (place_episodes)
+    object_pos: wp.array[wp.vec3],  # [world_count] the placed (noisy) object
+    object_quat: wp.array[wp.quat],
+    params: RobotPlaceParams,
+    # output
+    base_pose: wp.array[wp.vec3],  # [world_count] this robot's base (x, y, yaw), world [m, m, rad]
+    ik_object_pos: wp.array[wp.vec3],  # [world_count] the object pose the reset IK takes, base frame
+    ik_object_quat: wp.array[wp.quat],
+    grasp_y: wp.array[float],  # [world_count] the grasp's y along the edge, object frame [m]
+):
+    """Place one robot of each masked world from its arm's hand at the clip's start frame.
+
+    The grasp is the object's own, slid along the grasped edge (object y) to where the demonstrator's
+    hand is, clamped to ``side * [y_min, y_max]``; the robot turns by ``-side * splay`` away from the
+    other robot and stands where that grasp is straight ahead of its shoulder at ``reach``, in the
+    reference object's plane frame. The arm IK (written for a grasp of the object's own) is handed an
+    object pose moved so that its grasp lands on this robot's (same jaw, turned by the robot's yaw).
+    """
+    world = wp.tid()
+    if not mask[world]:
+        return
+    g = bank.clip_start[clip[world]] + frame[world]
+    pd = bank.obj_pos[g]
+    qd = bank.obj_quat[g]
+    h = wp.quat_rotate_inv(qd, hand_pos[g] - pd)
+    y = params.side * wp.clamp(params.side * h[1], params.y_min, params.y_max)
+    grasp_y[world] = y
+    a = align[world]
+    p_ref = rotate_z(pd, a[2]) + wp.vec3(a[0], a[1], 0.0)
+    psi_ref = heading_of(wp.mul(quat_from_yaw(a[2]), qd))
+    yaw_r = -params.side * params.splay
+    grasp = wp.vec3(params.grasp_pos[0], y, params.grasp_pos[2])
+    ahead = rotate_z(wp.vec3(params.shoulder_xy[0] + params.reach, params.shoulder_xy[1], 0.0), yaw_r)
+    b = wp.vec3(p_ref[0], p_ref[1], 0.0) + rotate_z(wp.vec3(grasp[0] - ahead[0], grasp[1] - ahead[1], 0.0), psi_ref)
+    yaw = psi_ref + yaw_r
+    base_pose[world] = wp.vec3(b[0], b[1], yaw)
+    rel_p = rotate_z(object_pos[world] - b, -yaw)
+    rel_q = wp.mul(quat_from_yaw(-yaw), object_quat[world])
+    e_q = wp.mul(rel_q, quat_from_yaw(yaw_r))
+    jaw = grasp + rotate_z(params.grasp_jaw - params.grasp_pos, yaw_r)
+    ik_object_quat[world] = e_q
+    ik_object_pos[world] = rel_p + wp.quat_rotate(rel_q, jaw) - wp.quat_rotate(e_q, params.grasp_jaw)
+
+
+@wp.kernel(enable_backward=False)
+def write_robot_state(
+    mask: wp.array[wp.bool],
+    pose: ResetPose,  # this robot's coordinates and motors
+    base_pose: wp.array[wp.vec3],  # [world_count] (x, y, yaw) of its base [m, m, rad]
+    base_height: wp.array[float],  # [world_count] [m]
+    q_arm: wp.array2d[float],  # [world_count, arm_joint_count]
+    # output
+    joint_q: wp.array[float],
+    joint_target_q: wp.array[float],
+    nominal: wp.array2d[float],  # [world_count, motor_count] this robot's zero-action targets
+):
+    """Write one robot of a masked world: its base pose, home legs, grasping arm, closed finger (after
+    :func:`write_reset_state` wrote the world's defaults and the object)."""
+    world = wp.tid()
+    if not mask[world]:
+        return
+    c0 = world * pose.coord_count
+    root = c0 + pose.root_coord
+    bp = base_pose[world]
+    q = quat_from_yaw(bp[2])
+    joint_q[root + 0] = bp[0]
+    joint_q[root + 1] = bp[1]
+    joint_q[root + 2] = base_height[world]
+    for i in range(4):
+        joint_q[root + 3 + i] = q[i]
+    for m in range(pose.motor_coord.shape[0]):
+        nominal[world, m] = pose.home[m]
+        joint_target_q[c0 + pose.motor_coord[m]] = pose.home[m]
+        joint_q[c0 + pose.motor_coord[m]] = pose.home[m]
+    for i in range(pose.arm_motor.shape[0]):
+        m = pose.arm_motor[i]
+        nominal[world, m] = q_arm[world, i]
+        joint_target_q[c0 + pose.motor_coord[m]] = q_arm[world, i]
+        joint_q[c0 + pose.motor_coord[m]] = q_arm[world, i]
+    gc = c0 + pose.motor_coord[pose.gripper_motor]
+    joint_q[gc] = pose.finger_contact
+    nominal[world, pose.gripper_motor] = pose.finger_target
+    joint_target_q[gc] = pose.finger_target
+
+
 def nominal_grasp(arm: ArmChain, ik: IkParams, *, first_guess, base_height: float, object_pos, starts: int = 64,
                   device) -> tuple[np.ndarray, float]:
     """Arm angles for the nominal grasp (the object, unrotated, at ``object_pos``), found once by a
@@ -440,6 +550,17 @@ class Reset:
     def launch(self, mask, ep, bank: BankArrays, model, state, control, nominal, *, sample: bool = True):
         """Reset the worlds in ``mask``: a clip and start frame (unless ``sample`` is False: keep
         ``ep.clip`` / ``ep.frame``), the placement, the arm's grasp, the state, the object's draws."""
+        W, dev = self.world_count, self.device
+        self._sample_and_place(mask, ep, bank, sample)
+        p = self.placement
+        wp.launch(self._arm_ik, dim=W, device=dev, inputs=[
+            mask, p.base_height, p.object_pos, p.object_quat, self.arm, self.ik, self.ik_init],
+            outputs=[self.q_arm, self.ik_residual])
+        wp.launch(write_reset_state, dim=W, device=dev, inputs=[mask, self.pose, p, self.q_arm],
+                  outputs=[state.joint_q, state.joint_qd, control.joint_target_q, nominal])
+        self._randomize(mask, model)
+
+    def _sample_and_place(self, mask, ep, bank: BankArrays, sample: bool):
         W, dev, seed = self.world_count, self.device, self.seed
         if sample:
             wp.launch(sample_episodes, dim=W, device=dev, inputs=[
@@ -447,12 +568,54 @@ class Reset:
                 outputs=[ep.clip, ep.frame])
         wp.launch(place_episodes, dim=W, device=dev, inputs=[
             mask, seed, self.rng_counter, ep.clip, ep.frame, bank, self.place], outputs=[self.placement])
-        p = self.placement
-        wp.launch(self._arm_ik, dim=W, device=dev, inputs=[
-            mask, p.base_height, p.object_pos, p.object_quat, self.arm, self.ik, self.ik_init],
-            outputs=[self.q_arm, self.ik_residual])
-        wp.launch(write_reset_state, dim=W, device=dev, inputs=[mask, self.pose, p, self.q_arm],
-                  outputs=[state.joint_q, state.joint_qd, control.joint_target_q, nominal])
-        wp.launch(randomize_objects, dim=W, device=dev, inputs=[mask, seed, self.rng_counter, self.draw], outputs=[
+
+    def _randomize(self, mask, model):
+        wp.launch(randomize_objects, dim=self.world_count, device=self.device, inputs=[
+            mask, self.seed, self.rng_counter, self.draw], outputs=[
             model.body_mass, model.body_inv_mass, model.body_inertia, model.body_inv_inertia, model.shape_material_mu,
             self.drawn_mass, self.drawn_friction])
+
+
+class ResetRobots(Reset):
+    """The reset stage of worlds with several robots (the two-robot collaboration).
+
+    The clip, start frame and object placement are drawn as for one robot (:class:`Reset`); then each
+    robot is placed from its arm's hand (:func:`place_robots`), its arm solved by the same IK against
+    its grasp, and written (:func:`write_robot_state`) after the world's defaults and the object.
+
+    Args (beyond :class:`Reset`'s; ``pose`` is robot 0's):
+        poses: [robot_count] each robot's :class:`ResetPose`.
+        robot_place: [robot_count] each robot's :class:`RobotPlaceParams`.
+        hand_pos: [robot_count] device arrays [frame_count] of each robot's arm's hand (its bank's ``hand_pos``).
+    """
+
+    def __init__(self, world_count: int, *, poses, robot_place, hand_pos, **kwargs):
+        super().__init__(world_count, pose=poses[0], **kwargs)
+        R, W, n = len(poses), world_count, self.q_arm.shape[1]
+        z = lambda shape, dtype=float: wp.zeros(shape, dtype=dtype, device=self.device)  # noqa: E731
+        self.poses, self.robot_place, self.hand_pos, self.robot_count = list(poses), list(robot_place), list(hand_pos), R
+        self.base_pose, self.grasp_y = z((W, R), wp.vec3), z((W, R))
+        self.ik_object_pos, self.ik_object_quat = z((W, R), wp.vec3), z((W, R), wp.quat)
+        self.q_arms = [z((W, n)) for _ in range(R)]
+        self.ik_residual = z((R, W))  # every robot's IK error (diagnostics reads the largest)
+
+    def launch(self, mask, ep, bank: BankArrays, model, state, control, nominal, *, sample: bool = True):
+        """As :meth:`Reset.launch`; ``nominal`` is a list, one [world_count, motor_count] array per robot."""
+        W, dev = self.world_count, self.device
+        self._sample_and_place(mask, ep, bank, sample)
+        p = self.placement
+        for r in range(self.robot_count):
+            wp.launch(place_robots, dim=W, device=dev, inputs=[
+                mask, ep.clip, ep.frame, bank, self.hand_pos[r], p.align, p.object_pos, p.object_quat,
+                self.robot_place[r]], outputs=[self.base_pose[:, r], self.ik_object_pos[:, r],
+                                               self.ik_object_quat[:, r], self.grasp_y[:, r]])
+            wp.launch(self._arm_ik, dim=W, device=dev, inputs=[
+                mask, p.base_height, self.ik_object_pos[:, r], self.ik_object_quat[:, r], self.arm, self.ik,
+                self.ik_init], outputs=[self.q_arms[r], self.ik_residual[r]])
+        wp.launch(write_reset_state, dim=W, device=dev, inputs=[mask, self.pose, p, self.q_arms[0]],
+                  outputs=[state.joint_q, state.joint_qd, control.joint_target_q, nominal[0]])
+        for r in range(self.robot_count):
+            wp.launch(write_robot_state, dim=W, device=dev, inputs=[
+                mask, self.poses[r], self.base_pose[:, r], p.base_height, self.q_arms[r]],
+                outputs=[state.joint_q, control.joint_target_q, nominal[r]])
+        self._randomize(mask, model)

@@ -36,7 +36,8 @@ from .geometry import heading_of, to_plane, wrap_angle
 from .reference import ReferenceFrame
 from .state import WorldState, body_pose, body_twist
 
-__all__ = ["TERMS", "Reward", "RewardParams", "RewardTables", "RobotStep", "reward_terms", "reward_total"]
+__all__ = ["TERMS", "Reward", "RewardParams", "RewardTables", "RobotRewards", "RobotStep", "reward_terms", "reward_total",
+           "sum_robots"]
 
 TERMS = (
     "imitation",
@@ -238,6 +239,27 @@ def reward_total(
     reward[world] = total
 
 
+@wp.kernel(enable_backward=False)
+def sum_robots(
+    rewards: wp.array2d[float],  # [robot_count, world_count] each robot's reward
+    episode_sums: wp.array3d[float],  # [robot_count, world_count, TERM_COUNT] each robot's running sums
+    # output
+    reward: wp.array[float],  # [world_count] the world's reward: the sum over its robots
+    world_sums: wp.array2d[float],  # [world_count, TERM_COUNT] the sums over its robots
+):
+    """A world's reward and episode sums when it holds several robots (launch dim world_count)."""
+    world = wp.tid()
+    total = float(0.0)
+    for r in range(rewards.shape[0]):
+        total += rewards[r, world]
+    reward[world] = total
+    for k in range(world_sums.shape[1]):
+        s = float(0.0)
+        for r in range(episode_sums.shape[0]):
+            s += episode_sums[r, world, k]
+        world_sums[world, k] = s
+
+
 class Reward:
     """The reward stage: every term of every world, the weighted reward and the episode's sums.
 
@@ -261,4 +283,36 @@ class Reward:
             state, ref, robot, self.tables, joint_torque, actions, prev_actions, self.params],
             outputs=[self.terms, self.track_sum])
         wp.launch(reward_total, dim=self.world_count, device=self.device, inputs=[self.terms, self.weights],
+                  outputs=[self.reward, self.episode_sums])
+
+
+class RobotRewards:
+    """The reward stage of worlds with several robots: one :class:`Reward` per robot (each against its
+    own assigned human chain), and the world's reward, the sum over its robots.
+
+    Each robot's ``reward``, ``terms`` and ``episode_sums`` are rows of this stage's
+    ``[robot_count, ...]`` buffers, so one kernel sums them. The tracking score (the object's) is
+    robot 0's (every robot scores the same object).
+
+    Args:
+        world_count: worlds.
+        stages: [robot_count] the robots' :class:`Reward` stages.
+    """
+
+    def __init__(self, world_count: int, stages, device):
+        R, W = len(stages), world_count
+        z = lambda shape: wp.zeros(shape, dtype=float, device=device)  # noqa: E731
+        self.stages, self.device, self.world_count = list(stages), device, W
+        self.robot_rewards, self.terms, self.robot_sums = z((R, W)), z((R, W, TERM_COUNT)), z((R, W, TERM_COUNT))
+        for r, stage in enumerate(self.stages):
+            stage.reward, stage.terms, stage.episode_sums = self.robot_rewards[r], self.terms[r], self.robot_sums[r]
+        self.reward = z(W)
+        self.episode_sums = z((W, TERM_COUNT))  # the sums over the robots (recomputed every step)
+        self.track_sum = self.stages[0].track_sum
+
+    def launch(self, states, refs, robots, joint_torque, acts):
+        """Every robot's reward (``states``, ``refs``, ``robots``, ``acts``: one per robot), then the sums."""
+        for stage, state, ref, robot, a in zip(self.stages, states, refs, robots, acts, strict=True):
+            stage.launch(state, ref, robot, joint_torque, a.actions, a.prev_actions)
+        wp.launch(sum_robots, dim=self.world_count, device=self.device, inputs=[self.robot_rewards, self.robot_sums],
                   outputs=[self.reward, self.episode_sums])

@@ -41,11 +41,12 @@ def body_twist(s: WorldState, world: int, body: int) -> wp.spatial_vector:
     return s.body_qd[world * s.body_count + body]
 
 
-def world_state(model, state, index) -> WorldState:
-    """The :class:`WorldState` of a Newton ``model`` / ``state`` built by ``build_worlds`` (``index``)."""
+def world_state(model, state, index, robot: int = 0) -> WorldState:
+    """The :class:`WorldState` of a Newton ``model`` / ``state`` built by ``build_worlds`` (``index``),
+    seen from robot slot ``robot`` (its root is ``robot_root``; a world of two robots has one view each)."""
     s = WorldState()
     s.joint_q, s.joint_qd, s.body_q, s.body_qd = state.joint_q, state.joint_qd, state.body_q, state.body_qd
     s.body_com = model.body_com
     s.coord_count, s.dof_count, s.body_count = index.coord_count, index.dof_count, index.body_count
-    s.robot_root, s.object_body = index.robot.root_body, index.object.body
+    s.robot_root, s.object_body = index.robots[robot].root_body, index.object.body
     return s

@@ -275,9 +275,18 @@ class ResetConfig:
     """An episode starts at least this long before its clip ends [s]."""
     ik_iterations: int = 30
     """Damped-least-squares iterations of the reset IK."""
+    splay: float = 0.35
+    """Two robots per world (chain per_robot): each robot's yaw away from the other [rad]; 0.35 (20 deg)
+    keeps two Spots' shoulders >= 0.6 m apart at the grasps' smallest spacing (0.2 m)."""
+    grasp_spacing: float = 0.2
+    """Two robots per world: the smallest distance between their grasps along the grasped edge [m]."""
+    grasp_margin: float = 0.12
+    """Two robots per world: how far a grasp stays from the end of the grasped edge [m] (0.12 keeps a
+    turned gripper's lower jaw clear of a table's corner legs: at 0.05 it pressed into the coffee
+    table's leg with ~3 kN)."""
 
     def __post_init__(self):
-        validate(self, reach=_POS, pos_noise=_NONNEG, yaw_noise=between(0.0, math.pi), height_noise=_NONNEG,
+        validate(self, splay=between(0.0, 0.5 * math.pi), grasp_spacing=_POS, grasp_margin=_NONNEG, reach=_POS, pos_noise=_NONNEG, yaw_noise=between(0.0, math.pi), height_noise=_NONNEG,
                  mass_scale=ordered_range(0.0), friction_scale=ordered_range(0.0),
                  mass_constants=one_of("fast", "exact"), min_episode_s=_NONNEG, ik_iterations=at_least(1))
 
@@ -351,7 +360,15 @@ class EnvConfig:
     robot: str = "spot_arm"
     """Robot that moves it (``robotmover.scenes.robot.robot_names()``; ``register_robot`` adds one)."""
     demos: str | None = None
-    """Reference bank / demonstration file (.npz); None: the default synthetic set of the object's category."""
+    """Reference bank / demonstration file (.npz), or a named default set (two-arm-symmetric,
+    two-arm-asymmetric, two-arm-mixed: synthetic two-arm coffee-table clips); None: the default
+    synthetic set of the object's category."""
+    chain: str = "bank"
+    """Which human chain the robots imitate. 'bank': the bank's own (one-arm clips: the dominant arm;
+    two-arm clips as the bank was built, aggregated by default). Two-arm sets only: 'aggregate' (the
+    node-wise midpoint of the left and right chains, same endpoints; paper eq. two_arms), 'left',
+    'right', or 'per_robot': two robots per world, robot 0 imitating the left arm and robot 1 the
+    right, one centralized policy over both (the paper's multi-robot collaboration)."""
     demo_category: str | None = None
     """Demonstration category to train on; None: the object's own (the cart uses chair demos)."""
     legs_touch_ground: bool | None = None
@@ -382,7 +399,8 @@ class EnvConfig:
     def __post_init__(self):
         validate(self, mode=one_of(*MODES), num_envs=at_least(1), seed=between(0, 2**31 - 1),
                  control_dt=_POS, demo_category=one_of("chair", "table", "stick"),
-                 clips=one_of("train", "eval", "all"))
+                 clips=one_of("train", "eval", "all"),
+                 chain=one_of("bank", "aggregate", "left", "right", "per_robot"))
         if self.device is not None and not _DEVICE.fullmatch(self.device):
             raise ConfigError(f"EnvConfig.device must be cpu, cuda or cuda:<index>, got {self.device!r}")
         if self.demos is not None and not self.demos.strip():
@@ -396,6 +414,11 @@ class EnvConfig:
     @property
     def method(self) -> str:
         return self.reward.method
+
+    @property
+    def robot_count(self) -> int:
+        """Robots per world: 2 with ``chain='per_robot'``, else 1."""
+        return 2 if self.chain == "per_robot" else 1
 
 
 def _convert(value: str, typ):

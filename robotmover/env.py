@@ -36,7 +36,11 @@ class MoveEnv:
     ``episode_length_buf`` (a torch view), ``device``, ``cfg`` (a dict of the EnvConfig).
     Stages: ``physics``, ``act``, ``contact``, ``chain``, ``reference``, ``rewards``, ``episode``,
     ``resets``, ``observation`` (``robotmover.kernels``). Per-robot buffers (contact, chain) have a
-    robot axis; the per-world stages after them read robot 0, the one robot a world holds.
+    robot axis. A world holds one robot, or two with ``EnvConfig.chain='per_robot'`` (the paper's
+    multi-robot collaboration): then the per-robot stages are one per robot (``acts``, ``references``,
+    ``rewards.stages``, ``observations``), the policy's observation and action are the two robots'
+    concatenated, the reward is the sum of the robots' rewards and an episode ends when either robot
+    falls or drops its grip, or the object tips (docs/two-arm.md).
     """
 
     def __init__(self, cfg: EnvConfig | None = None, *, bank=None):
@@ -52,10 +56,14 @@ class MoveEnv:
         self.max_episode_length = int(round(cfg.termination.episode_length_s / cfg.control_dt))
         self.object_spec = get_object(cfg.object)
         self.robot_spec = get_robot(cfg.robot)
-        self.bank = bank if bank is not None else self._load_bank(cfg)
-        self.bank.validate()
+        self.robot_count = R = cfg.robot_count
+        bank = bank if bank is not None else self._load_bank(cfg)
+        bank.validate()
+        self.bank = self._chain_bank(bank, cfg.chain)
         self.clip_count = len(self.bank.clip_start)
         self.clip_pool_ids = self.bank.split(cfg.clips)
+        if R > 1:
+            self._two_grasps()  # fails early for an object too small for two grasps
         self.min_frames = max(2, int(round(cfg.reset.min_episode_s / cfg.control_dt)))
         if int(self.bank.clip_length[self.clip_pool_ids].max()) <= self.min_frames:
             raise ValueError(f"reference clips are at most {int(self.bank.clip_length.max())} frames; episodes need "
@@ -71,7 +79,7 @@ class MoveEnv:
     # ------------------------------------------------------------------ construction
     @staticmethod
     def _load_bank(cfg: EnvConfig):
-        from robotmover.demos import default_reference_bank, load_reference_bank
+        from robotmover.demos import NAMED_SETS, default_reference_bank, load_reference_bank, named_reference_bank
         from robotmover.scenes.objects import get_object
 
         category = cfg.demo_category or get_object(cfg.object).category
@@ -79,12 +87,33 @@ class MoveEnv:
             category = "chair"  # the paper moves the cart with the chair policy
         if cfg.demos is None:
             return default_reference_bank(category, seed=0)
-        bank = load_reference_bank(cfg.demos)
+        bank = named_reference_bank(cfg.demos) if cfg.demos in NAMED_SETS else load_reference_bank(cfg.demos)
         if bank.category != category:
             raise ValueError(
                 f"{cfg.demos} holds {bank.category} demonstrations, but {cfg.object!r} trains on {category} ones; "
                 f"set env.demo_category={bank.category} (--set) to train on them anyway")
         return bank
+
+    @staticmethod
+    def _chain_bank(bank, chain: str):
+        """The bank with the chain ``EnvConfig.chain`` asks for (two-arm sets only, but 'bank')."""
+        if chain in ("aggregate", "left", "right"):
+            return bank.with_chain(chain)
+        if chain == "per_robot":
+            bank.require_two_arm(what="two-robot training (--chain per-robot)")
+        return bank
+
+    def _two_grasps(self) -> tuple[float, float]:
+        """(y_min, y_max): how far from the middle of the object's grasped edge two robots' grasps may
+        sit (object y) [m]; refuses an object whose edge cannot hold two grasps ``grasp_spacing`` apart."""
+        rc, o = self.config.reset, self.object_spec
+        _, hi = o.extents()
+        y_min, y_max = 0.5 * rc.grasp_spacing, float(hi[1]) - rc.grasp_margin
+        if y_max < y_min:
+            raise ValueError(f"two robots need two grasps {rc.grasp_spacing} m apart on the {o.name}'s grasped edge, "
+                             f"but it spans only {2 * float(hi[1]):.2f} m (with {rc.grasp_margin} m margins); "
+                             "choose a larger object (coffee_table) or one robot")
+        return y_min, y_max
 
     def _build_worlds(self):
         """The worlds (robot layout, object), the physics stage and the per-world state view."""
@@ -95,19 +124,23 @@ class MoveEnv:
         cfg = self.config
         self.worlds = build_worlds(self.num_envs, WorldSpec(
             object=self.object_spec, robot=self.robot_spec, kinematic_base=(cfg.mode == "sd"),
-            legs_touch_ground=cfg.legs_touch_ground), device=self.wp_device)
+            legs_touch_ground=cfg.legs_touch_ground, robot_count=self.robot_count), device=self.wp_device)
         self.model, self.index = self.worlds.model, self.worlds.index
-        self.robot = self.index.robot
-        self.num_actions = len(self.robot.action_names(cfg.mode))
+        self.robots = self.index.robots
+        self.robot = self.robots[0]
+        self.robot_actions = len(self.robot.action_names(cfg.mode))
+        self.num_actions = self.robot_count * self.robot_actions  # robot 0's columns, then robot 1's
         scale = cfg.action.scale(cfg.mode)
-        if len(scale) != self.num_actions:
+        if len(scale) != self.robot_actions:
             raise ValueError(f"ActionConfig.{cfg.mode}_scale has {len(scale)} values; robot {self.robot_spec.name} "
                              f"takes {self.num_actions} {cfg.mode.upper()} actions "
                              f"({', '.join(self.robot.action_names(cfg.mode))})")
         self.physics = Physics(self.model, cfg.solver, self.num_envs, cfg.control_dt, self.wp_device)
         self.substeps, self.sim_dt = self.physics.substeps, self.physics.sim_dt
         # Physics.launch leaves state0 the same object after every step, so one view serves all stages.
-        self.world = world_state(self.model, self.physics.state0, self.index)
+        self.world_views = [world_state(self.model, self.physics.state0, self.index, robot=r)
+                            for r in range(self.robot_count)]
+        self.world = self.world_views[0]
 
     def _build_stages(self):
         from robotmover.kernels.contact import Contact
@@ -115,30 +148,48 @@ class MoveEnv:
         from robotmover.kernels.reference import Reference
         from robotmover.kernels.reward import TERMS, RobotStep
 
-        W, dev, cfg = self.num_envs, self.wp_device, self.config
+        import warp as wp
+
+        W, R, dev, cfg = self.num_envs, self.robot_count, self.wp_device, self.config
         self.term_names = TERMS
-        self.act = self._make_actions()
+        self.acts = [self._make_actions(r) for r in range(R)]
+        self.act = self.acts[0]
         self.contact = Contact(W, len(self.index.robots), len(self.robot.bodies), len(self.robot.foot_shapes),
                                self._contact_shapes(), cfg.reward.force_min, dev)
         self.chain = self._make_chain()
-        self.reference = Reference(W, self.bank, dev)
-        self.rewards = self._make_rewards()
+        # robot r imitates arm r (0 left, 1 right) of a two-arm clip; one robot imitates the bank's chain
+        banks = [self.bank] if R == 1 else [self.bank.with_chain(arm) for arm in ("left", "right")]
+        self.references = [Reference(W, b, dev) for b in banks]
+        self.reference = self.references[0]  # the object's reference (the same in every robot's)
         self.episode = Episode(W, len(TERMS), self.reference.bank.clip_length, self._termination_params(), self.dt,
-                               dev)
+                               dev, robot_roots=None if R == 1 else [r.root_body for r in self.robots])
         self.resets = self._make_resets()
-        self.observation = self._make_observation()
-        # robot 0's per-world views: what the per-world stages (reward, terminations, observation) read
+        # each robot's per-world views: what the per-robot stages (reward, observation) read
         c, r = self.chain.chains, self.contact
-        self._robot0 = RobotStep()
-        self._robot0.keypoints, self._robot0.dirs = c.keypoints[:, 0], c.dirs[:, 0]
-        self._robot0.node_count, self._robot0.gripper_force = c.node_count[:, 0], r.sums.gripper_force[:, 0]
-        self.gripper_contact = r.result.gripper_contact[:, 0]
-        self._collision_force = r.sums.collision_force[:, 0]
+        self._robot_steps = []
+        for k in range(R):
+            step = RobotStep()
+            step.keypoints, step.dirs = c.keypoints[:, k], c.dirs[:, k]
+            step.node_count, step.gripper_force = c.node_count[:, k], r.sums.gripper_force[:, k]
+            self._robot_steps.append(step)
+        self._robot0 = self._robot_steps[0]
+        self.robot_gripper_contact = [r.result.gripper_contact[:, k] for k in range(R)]
+        if R == 1:
+            self.rewards = self._make_rewards(0)
+            self.gripper_contact = self.robot_gripper_contact[0]
+            self._collision_force = r.sums.collision_force[:, 0]
+        else:
+            from robotmover.kernels.reward import RobotRewards
 
-    def _make_actions(self):
+            self.rewards = RobotRewards(W, [self._make_rewards(k) for k in range(R)], dev)
+            self.gripper_contact = wp.zeros(W, dtype=wp.int32, device=dev)  # every robot holds
+            self._collision_force = wp.zeros(W, dtype=float, device=dev)  # the largest robot's
+        self._make_observations()
+
+    def _make_actions(self, slot: int = 0):
         from robotmover.kernels.action import Actions, KinematicBase
 
-        cfg, r, m = self.config, self.robot, self.model
+        cfg, r, m = self.config, self.robots[slot], self.model
         base = None
         if cfg.mode == "sd":
             base = KinematicBase()
@@ -169,12 +220,12 @@ class MoveEnv:
         return Chain(self.num_envs, [r.keypoint_body for r in robots], [r.keypoint_offset for r in robots],
                      self.robot.body_path_keypoints, self.wp_device)
 
-    def _make_rewards(self):
+    def _make_rewards(self, slot: int = 0):
         import warp as wp
 
         from robotmover.kernels.reward import TERMS, Reward, RewardParams, RewardTables
 
-        c, r = self.config.reward, self.robot
+        c, r = self.config.reward, self.robots[slot]
         t = RewardTables()
         t.chain_weights = wp.array(np.asarray(c.chain_weights, dtype=np.float32), dtype=float, device=self.wp_device)
         t.gripper_kp = r.keypoint("gripper")
@@ -214,7 +265,7 @@ class MoveEnv:
         return p
 
     def _make_resets(self):
-        from robotmover.kernels.reset import PlaceParams, Reset
+        from robotmover.kernels.reset import PlaceParams, Reset, ResetRobots, RobotPlaceParams
 
         rc, g = self.config.reset, self.object_spec.grasp
         arm, ik = self._arm_chain(), self._ik_params(rc.ik_iterations)
@@ -223,9 +274,21 @@ class MoveEnv:
         place.grasp_pos, place.shoulder_xy, place.reach = self._vec3(g.pos), arm.shoulder, reach
         place.pos_noise, place.yaw_noise, place.height_noise = rc.pos_noise, rc.yaw_noise, rc.height_noise
         place.stand_height = self.robot_spec.stand_height
-        return Reset(self.num_envs, seed=int(self.config.seed), clip_pool=self.clip_pool_ids,
-                     min_frames=self.min_frames, place=place, arm=arm, ik=ik, ik_start=self._nominal_arm(arm, reach),
-                     pose=self._reset_pose(), draw=self._object_draw(), device=self.wp_device)
+        common = dict(seed=int(self.config.seed), clip_pool=self.clip_pool_ids, min_frames=self.min_frames,
+                      place=place, arm=arm, ik=ik, ik_start=self._nominal_arm(arm, reach), draw=self._object_draw(),
+                      device=self.wp_device)
+        if self.robot_count == 1:
+            return Reset(self.num_envs, pose=self._reset_pose(), **common)
+        y_min, y_max = self._two_grasps()
+        robot_place = []
+        for slot in range(self.robot_count):
+            rp = RobotPlaceParams()
+            rp.grasp_pos, rp.grasp_jaw, rp.shoulder_xy, rp.reach = place.grasp_pos, ik.grasp_jaw, arm.shoulder, reach
+            rp.side = 1.0 if slot == 0 else -1.0  # robot 0 takes the left hand's (+y) half of the edge
+            rp.y_min, rp.y_max, rp.splay = y_min, y_max, rc.splay
+            robot_place.append(rp)
+        return ResetRobots(self.num_envs, poses=[self._reset_pose(k) for k in range(self.robot_count)],
+                           robot_place=robot_place, hand_pos=[ref.bank.hand_pos for ref in self.references], **common)
 
     def _arm_chain(self):
         """The arm's joints as the reset IK's serial chain off the base."""
@@ -279,12 +342,12 @@ class MoveEnv:
                              f"(best IK error {err:.3f} m); change reset.reach")
         return q
 
-    def _reset_pose(self):
+    def _reset_pose(self, slot: int = 0):
         import warp as wp
 
         from robotmover.kernels.reset import ResetPose
 
-        r, ix, grip = self.robot, self.index, self.index.grip
+        r, ix, grip = self.robots[slot], self.index, self.index.grip
         p = ResetPose()
         p.coord_count, p.dof_count, p.root_coord, p.object_coord = ix.coord_count, ix.dof_count, r.root_coord, \
             ix.object.coord
@@ -315,16 +378,35 @@ class MoveEnv:
         d.friction_lo, d.friction_hi = (max(0.06, self.object_spec.friction * s) for s in rc.friction_scale)
         return d
 
-    def _make_observation(self):
+    def _make_observation(self, slot: int = 0):
         from robotmover.kernels.obs import Observation, ObservationLayout
 
-        r, s = self.robot, self.robot_spec
+        r, s = self.robots[slot], self.robot_spec
         layout = ObservationLayout()
         layout.joint_coord = self._i32([r.motor_coord[k] for k in r.observed_motors])
         layout.joint_dof = self._i32([r.motor_dof[k] for k in r.observed_motors])
         layout.gripper_coord = r.motor_coord[r.gripper_motor]
         layout.gripper_closed, layout.gripper_open = s.gripper_closed, s.gripper_open
         return Observation(self.num_envs, layout, self.wp_device)
+
+    def _make_observations(self):
+        """One observation stage per robot; with two robots each writes its block of columns of the
+        shared policy / critic buffers (robot 0's columns first), so the rows torch reads are the
+        robots' observations concatenated."""
+        import warp as wp
+
+        self.observations = [self._make_observation(k) for k in range(self.robot_count)]
+        self.observation = self.observations[0]
+        if self.robot_count == 1:
+            self._policy_bufs, self._critic_bufs = self.observation.policy, self.observation.critic
+            return
+        W, R = self.num_envs, self.robot_count
+        P, C = self.observation.policy[0].shape[1], self.observation.critic[0].shape[1]
+        self._policy_bufs = [wp.zeros((W, R * P), dtype=float, device=self.wp_device) for _ in (0, 1)]
+        self._critic_bufs = [wp.zeros((W, R * C), dtype=float, device=self.wp_device) for _ in (0, 1)]
+        for k, o in enumerate(self.observations):
+            o.policy = [b[:, k * P:(k + 1) * P] for b in self._policy_bufs]
+            o.critic = [b[:, k * C:(k + 1) * C] for b in self._critic_bufs]
 
     def _i32(self, values):
         import warp as wp
@@ -346,11 +428,12 @@ class MoveEnv:
         self.torch_device = torch.device(self.wp_device)
         ep, stats = self.episode.ep, self.episode.stats
         self._t_actions, self._t_reward = t(self.act.actions), t(self.rewards.reward)
+        self._t_robot_actions = [t(a.actions) for a in self.acts]
         self._t_done, self._t_time_out = t(ep.done), t(ep.time_out)
         self.episode_length_buf = t(ep.length)
         self._t_last = {k: t(getattr(stats, k)) for k in ("sums", "track", "track_alive", "length")}
         o = self.observation
-        self._obs = [TensorDict({"policy": t(o.policy[k]), "critic": t(o.critic[k])}, batch_size=[W],
+        self._obs = [TensorDict({"policy": t(self._policy_bufs[k]), "critic": t(self._critic_bufs[k])}, batch_size=[W],
                                 device=self.torch_device) for k in (0, 1)]
         self._cur = 0
         self._extras = {"time_outs": self._t_time_out, "log": {}}
@@ -366,12 +449,21 @@ class MoveEnv:
         self._score()  # reward -> terminations, episode statistics
         self._reset_masked()  # resets of the worlds that ended
         self._observe(into)  # observations
-        self.act.remember()
+        for a in self.acts:
+            a.remember()
 
     def _simulate(self):
         """Actions to PD targets (and SD's base command), then the physics substeps."""
-        self.act.launch(self.physics.control.joint_target_q)
-        self.physics.launch(self.act.move_base if self.config.mode == "sd" else None)
+        for a in self.acts:
+            a.launch(self.physics.control.joint_target_q)
+        move_base = None
+        if self.config.mode == "sd":
+            move_base = self.act.move_base if self.robot_count == 1 else self._move_bases
+        self.physics.launch(move_base)
+
+    def _move_bases(self, joint_q, joint_qd, dt: float):
+        for a in self.acts:
+            a.move_base(joint_q, joint_qd, dt)
 
     def _sense(self):
         """One frame further into the clips; contacts, chains, the reference at the new frame."""
@@ -379,14 +471,31 @@ class MoveEnv:
         self.episode.advance()
         self.contact.launch(p.contacts, p.contact_force, self.world.body_q)
         self.chain.launch(self.world, self.contact.result)
-        self.reference.launch(self.episode.ep.clip, self.episode.ep.frame, self.resets.placement.align)
+        for ref in self.references:
+            ref.launch(self.episode.ep.clip, self.episode.ep.frame, self.resets.placement.align)
 
     def _score(self):
         """Rewards, then terminations (and the NaN guard) and the finished episodes' statistics."""
         a, r = self.act, self.rewards
-        r.launch(self.world, self.reference.frame, self._robot0, self.physics.joint_torque, a.actions, a.prev_actions)
+        if self.robot_count == 1:
+            r.launch(self.world, self.reference.frame, self._robot0, self.physics.joint_torque, a.actions,
+                     a.prev_actions)
+        else:
+            r.launch(self.world_views, [ref.frame for ref in self.references], self._robot_steps,
+                     self.physics.joint_torque, self.acts)
+            self._combine_contact()
         self.episode.launch(self.world, self.gripper_contact, self._collision_force, r.reward, r.episode_sums,
                             r.track_sum)
+
+    def _combine_contact(self):
+        """Two robots: the world's contact as its terminations read it (every robot holds, largest collision)."""
+        import warp as wp
+
+        from robotmover.kernels.contact import combine_robots
+
+        wp.launch(combine_robots, dim=self.num_envs, device=self.wp_device, inputs=[
+            self.contact.result.gripper_contact, self.contact.sums.collision_force],
+            outputs=[self.gripper_contact, self._collision_force])
 
     def _reset_masked(self, sample: bool = True):
         """Reset the worlds in the episode stage's reset mask (device-side; capturable). ``sample=False``
@@ -396,17 +505,29 @@ class MoveEnv:
         from robotmover.kernels.episode import clear_masked
 
         ep, p = self.episode.ep, self.physics
-        self.resets.launch(ep.reset, ep, self.reference.bank, self.model, p.state0, p.control, self.act.nominal,
+        nominal = self.act.nominal if self.robot_count == 1 else [a.nominal for a in self.acts]
+        self.resets.launch(ep.reset, ep, self.reference.bank, self.model, p.state0, p.control, nominal,
                            sample=sample)
         p.reset(ep.reset, exact_mass=self.config.reset.mass_constants == "exact")
-        wp.launch(clear_masked, dim=self.num_envs, device=self.wp_device, inputs=[ep.reset], outputs=[
-            ep, self.rewards.track_sum, self.rewards.episode_sums, self.act.prev_actions, self.act.actions,
-            self.gripper_contact, self.act.base_twist])
+        if self.robot_count == 1:
+            wp.launch(clear_masked, dim=self.num_envs, device=self.wp_device, inputs=[ep.reset], outputs=[
+                ep, self.rewards.track_sum, self.rewards.episode_sums, self.act.prev_actions, self.act.actions,
+                self.gripper_contact, self.act.base_twist])
+            return
+        for k, (a, stage) in enumerate(zip(self.acts, self.rewards.stages, strict=True)):
+            wp.launch(clear_masked, dim=self.num_envs, device=self.wp_device, inputs=[ep.reset], outputs=[
+                ep, stage.track_sum, stage.episode_sums, a.prev_actions, a.actions, self.robot_gripper_contact[k],
+                a.base_twist])
+        self._combine_contact()
 
     def _observe(self, into: int):
         """Observations into buffer set ``into`` (0 or 1), from the reference at each world's frame."""
         self.reference.launch(self.episode.ep.clip, self.episode.ep.frame, self.resets.placement.align)
-        self.observation.launch(self.world, self.reference.frame, self.gripper_contact, into)
+        if self.robot_count == 1:
+            self.observation.launch(self.world, self.reference.frame, self.gripper_contact, into)
+            return
+        for k, o in enumerate(self.observations):
+            o.launch(self.world_views[k], self.reference.frame, self.robot_gripper_contact[k], into)
 
     def _capture(self):
         """One graph per observation buffer set; step() alternates them."""
@@ -460,7 +581,7 @@ class MoveEnv:
         if self.is_cuda:
             self._torch_stream.wait_stream(torch.cuda.current_stream(self.torch_device))
             with torch.cuda.stream(self._torch_stream):
-                self._t_actions.copy_(actions)
+                self._copy_actions(actions)
             if self._graphs is not None:
                 wp.capture_launch(self._graphs[into], stream=self._stream)
             else:
@@ -468,11 +589,20 @@ class MoveEnv:
                     self._device_step(into)
             torch.cuda.current_stream(self.torch_device).wait_stream(self._torch_stream)
         else:
-            self._t_actions.copy_(actions)
+            self._copy_actions(actions)
             self._device_step(into)
         self._cur = into
         self._extras["log"] = self._log()
         return self._obs[into], self._t_reward, self._t_done, self._extras
+
+    def _copy_actions(self, actions):
+        """The policy's action rows into the robots' action buffers (robot r's block of columns)."""
+        if self.robot_count == 1:
+            self._t_actions.copy_(actions)
+            return
+        A = self.robot_actions
+        for k, t in enumerate(self._t_robot_actions):
+            t.copy_(actions[:, k * A:(k + 1) * A])
 
     def _log(self) -> dict:
         import torch
@@ -565,7 +695,8 @@ class MoveEnv:
         instead of the reference clip, in the masked worlds (all when None). ``None`` velocity goes
         back to the clip."""
         m = np.ones(self.num_envs, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
-        self.observation.set_command(velocity, m)
+        for o in self.observations:
+            o.set_command(velocity, m)
 
     def diagnostics(self) -> dict:
         """Device counters read back to the host (call between iterations, not every step)."""
@@ -586,7 +717,8 @@ class MoveEnv:
 
     def snapshot(self) -> dict:
         """Host copies (never views: Warp CPU arrays share memory) of the state a rollout writer or a
-        test needs; chains and gripper values are the (one) robot's."""
+        test needs; chains and gripper values are robot 0's (two robots: every robot's under ``robots_*``,
+        and each robot's human reference chain under ``ref_arm_nodes``)."""
         ix, W, ep = self.index, self.num_envs, self.episode.ep
         c, ref = self.chain.chains, self.reference.frame
         arrays = {
@@ -605,11 +737,61 @@ class MoveEnv:
             "track_sum": (self.rewards.track_sum, None),
             "episode_length": (ep.length, None),
         }
+        if self.robot_count > 1:
+            arrays.update({
+                "robots_nodes": (c.nodes, None),
+                "robots_node_count": (c.node_count, None),
+                "robots_gripper_contact": (self.contact.result.gripper_contact, None),
+                "robots_gripper_force": (self.contact.sums.gripper_force, None),
+                "robots_terms": (self.rewards.terms, None),
+                "base_pose": (self.resets.base_pose, None),
+            })
         out = {}
         for name, (a, shape) in arrays.items():
             v = np.array(a.numpy(), copy=True)
             out[name] = v.reshape(shape) if shape else v
+        if self.two_arm:
+            out["ref_arm_nodes"] = self._reference_arm_nodes(out["clip"], out["frame"])
         return out
+
+    @property
+    def two_arm(self) -> bool:
+        """Whether every clip of the bank is a two-arm clip (both hands' chains exist)."""
+        return bool(np.all(self.bank.two_arm_style != 0))
+
+    def _reference_arm_nodes(self, clip: np.ndarray, frame: np.ndarray) -> np.ndarray:
+        """Both arms' human chains at each world's (clip, frame), aligned onto the world [m],
+        numpy [num_envs, 2, 6, 3] (0 left, 1 right; a host computation for rollouts)."""
+        b = self.bank
+        f = np.minimum(frame, b.clip_length[clip] - 1)
+        nodes = b.arm_chain_nodes[b.clip_start[clip] + f].astype(np.float64)  # [W, 2, 6, 3]
+        a = self.resets.placement.align.numpy().astype(np.float64)  # [W, 3] (dx, dy, dyaw)
+        c, s = np.cos(a[:, 2])[:, None, None], np.sin(a[:, 2])[:, None, None]
+        x, y = nodes[..., 0], nodes[..., 1]
+        return np.stack([c * x - s * y + a[:, 0, None, None], s * x + c * y + a[:, 1, None, None], nodes[..., 2]],
+                        axis=-1)
+
+    def rollout_chains(self, snap: dict, world: int = 0, *, show_reference: bool = True) -> tuple[dict, dict]:
+        """The chains a rollout of ``world`` draws from a :meth:`snapshot`: ``(chains, valid)`` for
+        ``RolloutWriter.add_frame``. ``human`` (the chain the robot imitates: the bank's or the
+        aggregated one), ``human_left`` / ``human_right`` for two-arm sets, ``robot`` (robot 0) and,
+        with two robots, ``robot_1``."""
+        chains, valid = {"human": snap["ref_nodes"][world]}, {"human": show_reference}
+        if "ref_arm_nodes" in snap:
+            for k, arm in enumerate(("left", "right")):
+                chains[f"human_{arm}"] = snap["ref_arm_nodes"][world, k]
+                valid[f"human_{arm}"] = show_reference
+            if self.robot_count > 1:
+                valid["human"] = False  # each robot imitates its own arm's chain: the bank chain is not used
+        if self.robot_count == 1:
+            n = int(snap["robot_node_count"][world])
+            chains["robot"], valid["robot"] = snap["robot_nodes"][world, :max(n, 2)], n > 0
+            return chains, valid
+        for k in range(self.robot_count):
+            name = "robot" if k == 0 else f"robot_{k}"
+            n = int(snap["robots_node_count"][world, k])
+            chains[name], valid[name] = snap["robots_nodes"][world, k, :max(n, 2)], n > 0
+        return chains, valid
 
     def close(self):
         self._graphs = None

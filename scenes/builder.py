@@ -10,8 +10,9 @@ ground is given a friction below any object's instead).
 :func:`build_worlds` returns the finalized model and :class:`WorldIndex`, the index maps the
 kernels use: which bodies, coordinates, shapes and keypoints belong to the robot and the
 object, in the world-major layout ``global = world * per_world + local``. A world holds one robot
-today; the index keeps a tuple of robot layouts (``WorldIndex.robots``) and tags every robot shape
-with its robot's slot, the axis the two-robot worlds will use (docs/design.md).
+by default, ``WorldSpec.robot_count`` of them for the two-robot collaboration; the index keeps a
+tuple of robot layouts (``WorldIndex.robots``, in slot order) and tags every robot shape with its
+robot's slot (docs/design.md). With one robot the template is exactly the single-robot one.
 """
 
 from __future__ import annotations
@@ -48,6 +49,10 @@ class WorldSpec:
     object: str | ObjectSpec = "chair"
     """Object name (see ``robotmover.scenes.objects.object_names()``) or an ObjectSpec."""
     robot: RobotSpec = field(default_factory=RobotSpec)
+    robot_count: int = 1
+    """Robots per world (the same robot; slot r's bodies after slot r-1's, the object after all)."""
+    robot_spacing: float = 3.0
+    """y offset between robot slots in the template [m] (the reset places them for real)."""
     object_pose: tuple[float, float, float] = (1.2, 0.0, 0.0)
     """Object (x, y, yaw) in the template [m, m, rad]; the environment's reset places it for real."""
     ground_friction: float = 0.05
@@ -169,20 +174,28 @@ def build_template(spec: WorldSpec):
     newton.solvers.SolverMuJoCo.register_custom_attributes(b)
     ground = b.add_ground_plane(cfg=newton.ModelBuilder.ShapeConfig(mu=spec.ground_friction, gap=spec.object_gap),
                                 label="ground")
-    robot = add_robot(b, spec.robot)
-    if spec.kinematic_base:
-        b.body_flags[robot.root_body] = int(newton.BodyFlags.KINEMATIC)
-    touch = (not spec.kinematic_base) if spec.legs_touch_ground is None else spec.legs_touch_ground
-    if not touch:
-        for s in robot.leg_shapes:
-            b.add_shape_collision_filter_pair(s, ground)
+    if spec.robot_count < 1:
+        raise ValueError(f"robot_count must be at least 1, got {spec.robot_count}")
+    robots = []
+    for r in range(spec.robot_count):
+        xform = None if r == 0 else wp.transform(wp.vec3(0.0, r * spec.robot_spacing, spec.robot.stand_height),
+                                                 wp.quat_identity())
+        robot = add_robot(b, spec.robot, xform=xform)
+        if spec.kinematic_base:
+            b.body_flags[robot.root_body] = int(newton.BodyFlags.KINEMATIC)
+        touch = (not spec.kinematic_base) if spec.legs_touch_ground is None else spec.legs_touch_ground
+        if not touch:
+            for s in robot.leg_shapes:
+                b.add_shape_collision_filter_pair(s, ground)
+        robots.append(robot)
     ox, oy, oyaw = spec.object_pose
     ospec = spec.object_spec()
     obj = add_object(b, ospec, gap=spec.object_gap,
                      xform=wp.transform(wp.vec3(ox, oy, 0.0),
                                         wp.quat_from_axis_angle(wp.vec3(0.0, 0.0, 1.0), float(oyaw))))
-    grip = fit_grip(b, robot, ospec.grasp.thickness, ospec.grasp.edge)
-    return b, ground, robot, obj, grip
+    grips = [fit_grip(b, robot, ospec.grasp.thickness, ospec.grasp.edge) for robot in robots]
+    robot_out = robots[0] if spec.robot_count == 1 else tuple(robots)
+    return b, ground, robot_out, obj, grips[0]
 
 
 @dataclass
@@ -250,6 +263,7 @@ def build_worlds(world_count: int, spec: WorldSpec | None = None, *, device: str
         raise ValueError(f"world_count must be at least 1, got {world_count}")
     spec = spec or WorldSpec()
     template, ground, robot, obj, grip = build_template(spec)
+    robots = (robot,) if spec.robot_count == 1 else robot
     main = newton.ModelBuilder()
     newton.solvers.SolverMuJoCo.register_custom_attributes(main)
     main.replicate(template, world_count)
@@ -260,7 +274,7 @@ def build_worlds(world_count: int, spec: WorldSpec | None = None, *, device: str
     _check_world_major(model, world_count, nb, ns, nj, nc, nd)
 
     index = WorldIndex(world_count=world_count, body_count=nb, shape_count=ns, joint_count=nj,
-                       coord_count=nc, dof_count=nd, robots=(robot,), object=obj, ground_shape=ground,
+                       coord_count=nc, dof_count=nd, robots=robots, object=obj, ground_shape=ground,
                        grip=grip)
     role = np.zeros(ns, dtype=np.int32)
     robot_slot = np.full(ns, -1, dtype=np.int32)
@@ -268,15 +282,16 @@ def build_worlds(world_count: int, spec: WorldSpec | None = None, *, device: str
     gripper = np.zeros(ns, dtype=np.int32)
     foot = np.full(ns, -1, dtype=np.int32)
     role[ground] = ROLE_GROUND
-    body_pos = {b: i for i, b in enumerate(robot.bodies)}
-    for s in robot.shapes:
-        role[s] = ROLE_ROBOT
-        robot_slot[s] = 0
-        robot_body[s] = body_pos[template.shape_body[s]]
-    for s in robot.gripper_shapes:
-        gripper[s] = 1
-    for i, s in enumerate(robot.foot_shapes):
-        foot[s] = i
+    for slot, robot in enumerate(robots):
+        body_pos = {b: i for i, b in enumerate(robot.bodies)}
+        for s in robot.shapes:
+            role[s] = ROLE_ROBOT
+            robot_slot[s] = slot
+            robot_body[s] = body_pos[template.shape_body[s]]
+        for s in robot.gripper_shapes:
+            gripper[s] = 1
+        for i, s in enumerate(robot.foot_shapes):
+            foot[s] = i
     for s in obj.shapes:
         role[s] = ROLE_OBJECT
     index.shape_role = np.tile(role, world_count)
@@ -284,7 +299,9 @@ def build_worlds(world_count: int, spec: WorldSpec | None = None, *, device: str
     index.shape_robot_body = np.tile(robot_body, world_count)
     index.shape_gripper = np.tile(gripper, world_count)
     index.shape_foot = np.tile(foot, world_count)
-    assert np.asarray(robot.body_path_keypoints).shape == (len(robot.bodies), CHAIN_MAX_KEYPOINTS)
+    for robot in robots:
+        assert np.asarray(robot.body_path_keypoints).shape == (len(robot.bodies), CHAIN_MAX_KEYPOINTS)
+        assert robot.body_path_keypoints == robots[0].body_path_keypoints  # one path table serves every slot
     return Worlds(model=model, index=index, spec=spec, object_spec=spec.object_spec())
 
 

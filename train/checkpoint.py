@@ -236,10 +236,12 @@ def _read_progress(path: pathlib.Path) -> tuple[list[dict], bool]:
 
 # ---------------------------------------------------------------------------------------- naming
 def default_run_dir(cfg: TrainConfig) -> pathlib.Path:
-    """``runs/<object>-<mode>-<method>-s<seed>-<time>``; :func:`claim_run_dir` makes it unique."""
+    """``runs/<object>-<mode>-<method>[-<chain>]-s<seed>-<time>`` (the chain when it is not the bank's);
+    :func:`claim_run_dir` makes it unique."""
     e = cfg.env
     stamp = time.strftime("%Y%m%d-%H%M%S")
-    return pathlib.Path("runs") / f"{e.object}-{e.mode}-{e.method}-s{e.seed}-{stamp}"
+    chain = "" if e.chain == "bank" else f"-{e.chain.replace('_', '-')}"
+    return pathlib.Path("runs") / f"{e.object}-{e.mode}-{e.method}{chain}-s{e.seed}-{stamp}"
 
 
 def claim_run_dir(base: pathlib.Path) -> pathlib.Path:

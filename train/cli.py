@@ -17,6 +17,9 @@ from robotmover.errors import ConfigError, cli_handler
 
 from .cli_common import IMAGE_SUFFIXES, USD_SUFFIXES, run_dir_of as _run_dir_of
 
+CHAINS = ("aggregate", "left", "right", "per-robot")
+"""--chain choices (EnvConfig.chain, with '-' for '_'; 'bank' is the default when it is not given)."""
+
 # The embedded default: what `robotmover train` with no arguments runs. Sized to finish in a
 # few minutes on a 2-core CPU; on a GPU, the paper's 4096 worlds.
 CPU_DEFAULT = dict(num_envs=16, iterations=25, eval_clips=4, rollout_seconds=4.0, video_interval=0,
@@ -26,7 +29,7 @@ GPU_DEFAULT = dict(num_envs=4096, iterations=1500, eval_clips=10, rollout_second
 
 
 _RUN_FLAGS = (("object", "--object"), ("mode", "--mode"), ("method", "--method"), ("num_envs", "--num-envs"),
-              ("seed", "--seed"), ("demos", "--demos"), ("set", "--set"), ("run_dir", "--run-dir"))
+              ("seed", "--seed"), ("demos", "--demos"), ("chain", "--chain"), ("set", "--set"), ("run_dir", "--run-dir"))
 """Flags that define a run: a resume refuses them (the run keeps its saved configuration)."""
 
 
@@ -51,7 +54,12 @@ def register(subparsers) -> None:
                         "run's new total (default: the saved total)")
     t.add_argument("--device", default=None, help="cuda:0, cpu, ... (default: cuda:0 when present)")
     t.add_argument("--seed", type=int, default=None, help="seed (default 0)")
-    t.add_argument("--demos", default=None, metavar="FILE", help="demonstration / reference bank file (.npz)")
+    t.add_argument("--demos", default=None, metavar="FILE",
+                   help="demonstration / reference bank file (.npz) or a named set: two-arm-symmetric, "
+                        "two-arm-asymmetric, two-arm-mixed")
+    t.add_argument("--chain", default=None, choices=CHAINS,
+                   help="two-arm sets: aggregate (one robot, midpoint of both arms' chains), left, right, or "
+                        "per-robot (two robots per world, one per arm, one centralized policy); default: the bank's")
     t.add_argument("--run-dir", default=None,
                    help="run folder, new or empty (default: runs/<object>-<mode>-<method>-s<seed>-<time>[-<n>])")
     t.add_argument("--resume", default=None, metavar="RUN_DIR", help="continue the run in RUN_DIR")
@@ -170,7 +178,8 @@ def build_train_config(args):
     env = EnvConfig(object=args.object or "chair", mode=args.mode or "sd",
                     reward=RewardConfig(method=args.method or "robotmover"),
                     num_envs=sized["num_envs"] if num_envs is None else num_envs, device=device,
-                    seed=0 if args.seed is None else args.seed, demos=args.demos)
+                    seed=0 if args.seed is None else args.seed, demos=args.demos,
+                    chain=(getattr(args, "chain", None) or "bank").replace("-", "_"))
     cfg = TrainConfig(env=env, iterations=sized["iterations"] if iterations is None else iterations,
                       run_dir=args.run_dir, eval_clips=sized["eval_clips"], rollout_seconds=sized["rollout_seconds"],
                       best_eval_interval=sized["best_eval_interval"])
@@ -217,6 +226,8 @@ def _relaunch_distributed(args) -> int:
                  str(cfg.iterations), "--run-dir", run_dir]
         if args.demos:
             argv += ["--demos", args.demos]
+        if getattr(args, "chain", None):
+            argv += ["--chain", args.chain]
         for item in args.set:
             argv += ["--set", item]
     if args.device:

@@ -123,6 +123,12 @@ def play(checkpoint=None, *, policy: Callable | None = None, agent: str | None =
         env.close()
 
 
+CHAIN_COLORS = {"human": (0.90, 0.10, 0.10), "human_left": (0.95, 0.50, 0.40), "human_right": (0.60, 0.05, 0.30),
+                "robot": (0.10, 0.40, 0.95), "robot_1": (0.10, 0.75, 0.25)}
+"""Rollout chain colours: the human chains in reds (the imitated one, then the left and right arms of
+two-arm sets), the robots' in blue and green."""
+
+
 def _run(env, policy, clips, *, seconds, usd, video, gif, viewer, on_done, width, height, show_reference, say,
          torch, progress) -> PlayResult:
     files: dict[str, pathlib.Path] = {}
@@ -131,7 +137,7 @@ def _run(env, policy, clips, *, seconds, usd, video, gif, viewer, on_done, width
     if usd is not None:
         from robotmover.usd import RolloutWriter
 
-        writer = RolloutWriter(env.model, usd, world=0, fps=1.0 / env.dt)
+        writer = RolloutWriter(env.model, usd, world=0, fps=1.0 / env.dt, chain_colors=CHAIN_COLORS)
     if video is not None or gif is not None:
         from robotmover.render import RolloutRenderer, VideoWriter
 
@@ -147,10 +153,8 @@ def _run(env, policy, clips, *, seconds, usd, video, gif, viewer, on_done, width
     def frame(t: float):
         if writer is not None:
             snap = env.snapshot()
-            n = int(snap["robot_node_count"][0])
-            writer.add_frame(snap["body_q"][0], chains={"human": snap["ref_nodes"][0],
-                                                        "robot": snap["robot_nodes"][0, :max(n, 2)]},
-                             chain_valid={"human": show_reference, "robot": n > 0})
+            chains, valid = env.rollout_chains(snap, 0, show_reference=show_reference)
+            writer.add_frame(snap["body_q"][0], chains=chains, chain_valid=valid)
         if renderer is not None:
             image = renderer.render()
             for v in videos:

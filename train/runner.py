@@ -494,7 +494,9 @@ def _preflight(cfg: TrainConfig) -> None:
     """Fail on missing inputs and devices before a run folder is made."""
     from robotmover.runtime import init_warp
 
-    if cfg.env.demos is not None and not pathlib.Path(cfg.env.demos).is_file():
+    from robotmover.demos.storage import NAMED_SETS
+
+    if cfg.env.demos is not None and cfg.env.demos not in NAMED_SETS and not pathlib.Path(cfg.env.demos).is_file():
         raise FileNotFoundError(f"demonstration file not found: {cfg.env.demos} (EnvConfig.demos / --demos)")
     init_warp(cfg.env.device)
 
