@@ -715,6 +715,8 @@ def plan_line(cfg: TrainConfig, *, resume: bool = False) -> str:
     e = cfg.env
     steps = cfg.iterations * e.num_envs * cfg.ppo.num_steps_per_env
     demos = e.demos or "default synthetic demos"
+    if e.chain != "bank":
+        demos += f", chain {e.chain.replace('_', '-')}" + (f" ({e.robot_count} robots per world)" if e.robot_count > 1 else "")
     what = f"resume to {cfg.iterations} iterations" if resume else f"{cfg.iterations} iterations"
     return (f"plan: {e.object}, {e.mode.upper()}, {METHOD_LABEL.get(e.method, e.method)}, {e.num_envs} worlds on "
             f"{e.device}, {what} ({steps:,} env steps), {demos}, seed {e.seed}, logger {cfg.logger}")

@@ -1,0 +1,280 @@
+"""Two-arm demonstrations (paper section "Two-Arm Demonstrations"), on CPU with 2 worlds.
+
+Chain aggregation (one robot, the node-wise midpoint of the left and right chains), the labelled
+symmetric / asymmetric sets, and two robots per world (one per arm, one centralized policy, the
+reward summed over the robots), with the bad inputs of both.
+"""
+
+from __future__ import annotations
+
+import json
+import zipfile
+
+import numpy as np
+import pytest
+import torch
+from reference import chain_error, object_error, qrot, rotz
+
+from robotmover.config import EnvConfig
+from robotmover.demos import NAMED_SETS, aggregate_chains, build_reference_bank, generate_demos, load_demos, save_demos
+from robotmover.demos.processing import TWO_ARM_STYLES
+from robotmover.demos.storage import load_reference_bank
+from robotmover.env import MoveEnv
+from robotmover.geometry import yaw_from_quat
+from robotmover.kernels.reward import TERMS
+
+W = 2
+
+
+# ------------------------------------------------------------------------------------ aggregation
+def test_aggregate_chains_is_the_nodewise_midpoint_and_keeps_both_endpoints():
+    """Paper eq. two_arms on fresh random chains sharing their endpoints (object root, pelvis)."""
+    rng = np.random.default_rng()
+    T, K = 37, 6
+    left, right = rng.normal(size=(T, K, 3)), rng.normal(size=(T, K, 3))
+    right[:, 0], right[:, -1] = left[:, 0], left[:, -1]  # both chains run object root -> pelvis
+    agg = aggregate_chains(left.astype(np.float32), right.astype(np.float32))
+    mid = np.empty((T, K, 3))
+    for t in range(T):  # float64 reference, node by node
+        for i in range(K):
+            mid[t, i] = [(float(left[t, i, c]) + float(right[t, i, c])) / 2.0 for c in range(3)]
+    np.testing.assert_allclose(agg, mid, atol=1e-6)
+    np.testing.assert_allclose(agg[:, 0], left[:, 0], atol=1e-6)
+    np.testing.assert_allclose(agg[:, -1], left[:, -1], atol=1e-6)
+
+
+@pytest.fixture(scope="module")
+def two_arm_demos():
+    return generate_demos("coffee_table", 4, seed=3, two_arm="both")  # symmetric, asymmetric, ...
+
+
+def test_bank_with_aggregate_chain_is_the_midpoint_of_both_arms(two_arm_demos):
+    """The bank chain rebuilt as the aggregate: nodes the midpoint, same endpoints, directions of the
+    midpoint nodes in the object-plane frame (float64 reference)."""
+    bank = build_reference_bank(two_arm_demos, two_arm="left").with_chain("aggregate")
+    arm = bank.arm_chain_nodes.astype(np.float64)
+    np.testing.assert_allclose(bank.chain_nodes, 0.5 * (arm[:, 0] + arm[:, 1]), atol=1e-6)
+    np.testing.assert_allclose(bank.chain_nodes[:, 0], bank.obj_pos, atol=1e-6)  # object root
+    np.testing.assert_allclose(bank.chain_nodes[:, -1], bank.pelvis_pos, atol=1e-6)  # pelvis
+    seg = np.diff(0.5 * (arm[:, 0] + arm[:, 1]), axis=1)
+    seg /= np.linalg.norm(seg, axis=-1, keepdims=True)
+    np.testing.assert_allclose(bank.chain_dirs, rotz(seg, -bank.obj_heading.astype(np.float64)[:, None]), atol=1e-5)
+    assert bank.two_arm == "aggregate" and set(bank.active_arm) == {2}
+
+
+def test_aggregation_env_imitates_the_midpoint_chain():
+    """`--chain aggregate`: the one robot's reference chain (device lookup of the rebuilt bank) is the
+    midpoint of the two arms' chains at the same frame (a host computation from the bank)."""
+    env = MoveEnv(EnvConfig(object="coffee_table", demos="two-arm-asymmetric", chain="aggregate", num_envs=W,
+                            device="cpu"))
+    assert env.robot_count == 1 and env.num_actions == 13
+    env.step(torch.zeros(W, 13))
+    snap = env.snapshot()
+    mid = snap["ref_arm_nodes"].mean(axis=1)
+    np.testing.assert_allclose(snap["ref_nodes"], mid, atol=1e-4)
+    np.testing.assert_allclose(snap["ref_nodes"][:, 0], snap["ref_obj_pos"], atol=1e-4)
+
+
+# ------------------------------------------------------------------------------------ labels
+def test_two_arm_labels_survive_save_and_load(tmp_path, two_arm_demos):
+    bank = build_reference_bank(two_arm_demos)
+    styles = [TWO_ARM_STYLES[s] for s in bank.two_arm_style]
+    assert styles == [d.meta["two_arm_style"] for d in two_arm_demos] == ["symmetric", "asymmetric"] * 2
+    path = save_demos(tmp_path / "two.npz", two_arm_demos, bank)
+    demos, loaded = load_demos(path)
+    np.testing.assert_array_equal(loaded.two_arm_style, bank.two_arm_style)
+    assert loaded.two_arm_set == "mixed"
+    sym = [d for d in demos if d.meta["two_arm_style"] == "symmetric"]
+    assert build_reference_bank(sym).two_arm_set == "symmetric"
+    # a file written before banks stored the label: it is computed from the stored chains on read
+    old = tmp_path / "old.npz"
+    with np.load(path, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files if k != "bank_two_arm_style"}
+    np.savez(old, **arrays)
+    with zipfile.ZipFile(old) as zf:
+        assert "bank_two_arm_style.npy" not in zf.namelist()
+    np.testing.assert_array_equal(load_reference_bank(old).two_arm_style, bank.two_arm_style)
+
+
+def test_unlabelled_two_arm_clips_are_classified_like_the_synthetic_labels(two_arm_demos):
+    """OMOMO clips carry no label: the geometric classifier gives the synthetic clips their own labels."""
+    unlabelled = [d.replace(meta={k: v for k, v in d.meta.items() if k != "two_arm_style"}) for d in two_arm_demos]
+    bank = build_reference_bank(unlabelled)
+    assert [TWO_ARM_STYLES[s] for s in bank.two_arm_style] == [d.meta["two_arm_style"] for d in two_arm_demos]
+    one_arm = build_reference_bank(generate_demos("table", 2, seed=0))
+    assert set(one_arm.two_arm_style) == {0} and one_arm.two_arm_set == "one-arm"
+
+
+def test_demos_generate_two_arm_sets_are_labelled(tmp_path):
+    from robotmover.cli import main
+
+    for style in ("symmetric", "asymmetric"):
+        out = tmp_path / f"{style}.npz"
+        assert main(["demos", "generate", "--object", "coffee_table", "--two-arm", style, "--count", "3",
+                     "--out", str(out)]) == 0
+        bank = load_reference_bank(out)
+        assert bank.two_arm_set == style and bank.num_clips == 3
+        with np.load(out, allow_pickle=False) as z:
+            assert json.loads(str(z["generator"]))["two_arm"] == style
+    assert set(NAMED_SETS) == {"two-arm-symmetric", "two-arm-asymmetric", "two-arm-mixed"}
+
+
+# ------------------------------------------------------------------------------------ two robots
+@pytest.fixture(scope="module")
+def one_env():
+    return MoveEnv(EnvConfig(object="coffee_table", demos="two-arm-symmetric", num_envs=W, device="cpu"))
+
+
+@pytest.fixture(scope="module")
+def two_env():
+    return MoveEnv(EnvConfig(object="coffee_table", demos="two-arm-symmetric", chain="per_robot", num_envs=W,
+                             device="cpu"))
+
+
+def test_two_robot_sizes_are_twice_one_robot(one_env, two_env):
+    """Centralized policy: observation and action are the two robots' concatenated (SD: 26 actions)."""
+    assert two_env.robot_count == 2 and len(two_env.index.robots) == 2
+    assert two_env.num_actions == 2 * one_env.num_actions == 26
+    o1, o2 = one_env.get_observations(), two_env.get_observations()
+    assert o2["policy"].shape == (W, 2 * o1["policy"].shape[1]) == (W, 94)
+    assert o2["critic"].shape == (W, 2 * o1["critic"].shape[1]) == (W, 122)
+    # robot r's block holds robot r's own joints (columns 9.. of a block: the observed joint angles)
+    P = o1["policy"].shape[1]
+    q = two_env.state0.joint_q.numpy().reshape(W, -1)
+    for r, robot in enumerate(two_env.index.robots):
+        coords = [robot.motor_coord[k] for k in robot.observed_motors]
+        np.testing.assert_allclose(o2["policy"][:, r * P + 9:r * P + 9 + len(coords)].numpy(), q[:, coords], atol=1e-6)
+
+
+def test_two_robot_world_builds_places_both_robots_and_holds(two_env):
+    snap = two_env.snapshot()
+    body_q = snap["body_q"]
+    obj = body_q[:, two_env.index.object.body]
+    for w in range(W):
+        for r, robot in enumerate(two_env.index.robots):
+            base = body_q[w, robot.root_body]
+            rel = qrot(obj[w, 3:] * [-1, -1, -1, 1], base[:3] - obj[w, :3])  # base in the object frame
+            assert rel[0] < -0.5, "both robots work from the object's -x side"
+            assert np.sign(rel[1]) == (1 if r == 0 else -1), "robot 0 on the left hand's (+y) side"
+    bases = body_q[:, [r.root_body for r in two_env.index.robots], :2]
+    assert np.all(np.linalg.norm(bases[:, 0] - bases[:, 1], axis=-1) > 0.6), "the two bodies do not overlap"
+    assert two_env.diagnostics()["ik_residual_max"] < 0.01
+    for _ in range(5):
+        _, rew, done, _ = two_env.step(torch.zeros(W, two_env.num_actions))
+        assert torch.isfinite(rew).all() and not done.any()
+    snap = two_env.snapshot()
+    assert np.all(snap["robots_gripper_contact"] == 1), "both grippers hold the table"
+    assert np.all(snap["robots_node_count"] == 6)
+    d = two_env.diagnostics()
+    assert d["overflow_steps"] == 0 and d["nan_resets"] == 0
+
+
+def test_two_robot_actions_reach_their_own_robot(two_env):
+    """Robot 1's block of action columns (its base's forward speed) moves robot 1 only."""
+    two_env.reset()
+    roots = [r.root_body for r in two_env.index.robots]
+    before = two_env.snapshot()["body_q"][:, roots, :3]
+    a = torch.zeros(W, two_env.num_actions)
+    a[:, two_env.robot_actions + 0] = 0.5  # robot 1's vx
+    two_env.step(a)
+    moved = np.linalg.norm(two_env.snapshot()["body_q"][:, roots, :2] - before[:, :, :2], axis=-1)
+    assert np.all(moved[:, 0] < 1e-4) and np.all(moved[:, 1] > 0.01), moved
+
+
+def test_two_robot_reset_by_mask(two_env):
+    two_env.reset()
+    for _ in range(3):
+        two_env.step(torch.zeros(W, two_env.num_actions))
+    q_before = two_env.snapshot()["joint_q"]
+    two_env.reset(mask=np.array([False, True]))
+    snap = two_env.snapshot()
+    np.testing.assert_array_equal(snap["joint_q"][0], q_before[0])  # the unmasked world is untouched
+    assert snap["episode_length"].tolist() == [3, 0]
+    assert np.all(snap["robots_gripper_contact"][1] == 1)
+
+
+def _robot_reward(env, snap, r, body_qd, torque, actions, prev):
+    """Robot r's single-robot RobotMover reward on this state (float64), against arm r's chain taken
+    from the host bank at the world's (clip, frame)."""
+    c = env.config.reward
+    w = {k: getattr(c, k) for k in ("w_pos", "w_heading", "w_vel", "w_yaw_rate")}
+    weights = c.term_weights()
+    bank, robot, ix = env.bank, env.index.robots[r], env.index
+    g = bank.clip_start[snap["clip"]] + np.minimum(snap["frame"], bank.clip_length[snap["clip"]] - 1)
+    align = env.resets.placement.align.numpy().astype(np.float64)
+    p_h = rotz(bank.obj_pos[g].astype(np.float64), align[:, 2]) + np.c_[align[:, :2], np.zeros(W)]
+    psi_h = yaw_from_quat(bank.obj_quat[g].astype(np.float64)) + align[:, 2]
+    v_h = rotz(bank.obj_lin_vel[g].astype(np.float64), align[:, 2])
+    w_h = bank.obj_ang_vel[g][:, 2].astype(np.float64)
+    Xo = snap["body_q"][:, ix.object.body].astype(np.float64)
+    qd = body_qd[:, ix.object.body].astype(np.float64)
+    com = env.model.body_com.numpy()[ix.object.body].astype(np.float64)
+    v_r = qd[:, :3] - np.cross(qd[:, 3:], qrot(Xo[:, 3:], com))
+    e_obj = object_error(p_h, psi_h, v_h, w_h, Xo[:, :3], yaw_from_quat(Xo[:, 3:]), v_r, qd[:, 5], w)
+    dirs = env.chain.chains.dirs.numpy()[:, r].astype(np.float64)
+    count = snap["robots_node_count"][:, r]
+    e_c = e_obj + chain_error(bank.arm_chain_dirs[g, r].astype(np.float64), dirs, count, c.chain_weights)
+    gate = snap["robots_gripper_force"][:, r] > c.force_min
+    imitation = np.exp(-e_c) * gate * (count > 1)
+    Xb = snap["body_q"][:, robot.root_body].astype(np.float64)
+    g_b = qrot(Xb[:, 3:] * [-1, -1, -1, 1], np.array([0.0, 0.0, -1.0]))
+    A = env.robot_actions
+    a, ap = actions[:, r * A:(r + 1) * A], prev[:, r * A:(r + 1) * A]
+    return (weights["imitation"] * imitation
+            + weights["base_height"] * (Xb[:, 2] - env.robot_spec.stand_height) ** 2
+            + weights["torque"] * (torque[:, list(robot.motor_dof)] ** 2).sum(axis=1)
+            + weights["orientation"] * (g_b[:, 0] ** 2 + g_b[:, 1] ** 2)
+            + weights["action_rate"] * ((a - ap) ** 2).sum(axis=1))
+
+
+def test_two_robot_reward_is_the_sum_of_each_robots_single_robot_reward(two_env):
+    """Reward of a 2-robot world = robot 0's reward against the left arm's chain + robot 1's against
+    the right arm's, each recomputed here (numpy, float64) from the state after the step."""
+    env = two_env
+    env.reset()
+    rng = np.random.default_rng()
+    prev = np.zeros((W, env.num_actions))
+    for _ in range(3):
+        actions = rng.uniform(-0.2, 0.2, size=(W, env.num_actions))
+        _, rew, done, _ = env.step(torch.as_tensor(actions, dtype=torch.float32))
+        assert not done.any()
+        snap = env.snapshot()
+        body_qd = env.state0.body_qd.numpy().reshape(W, env.index.body_count, 6)
+        torque = env.physics.joint_torque.numpy().reshape(W, env.index.dof_count)
+        a32, p32 = actions.astype(np.float32).astype(np.float64), prev.astype(np.float32).astype(np.float64)
+        per_robot = [_robot_reward(env, snap, r, body_qd, torque, a32, p32) for r in range(2)]
+        np.testing.assert_allclose(rew.numpy(), per_robot[0] + per_robot[1], rtol=2e-4, atol=2e-5)
+        assert not np.allclose(per_robot[0], per_robot[1]), "each robot has its own reward"
+        imi = TERMS.index("imitation")
+        assert np.all(snap["robots_terms"][:, :, imi] > 0.0), "both robots hold: both are rewarded"
+        prev = actions
+
+
+def test_two_robot_rollout_chains_name_both_robots_and_both_arms(two_env):
+    chains, valid = two_env.rollout_chains(two_env.snapshot(), 0)
+    assert set(chains) == {"human", "human_left", "human_right", "robot", "robot_1"}
+    assert valid["human_left"] and valid["human_right"] and not valid["human"]
+    assert chains["robot_1"].shape == (6, 3)
+
+
+# ------------------------------------------------------------------------------------ bad input
+@pytest.mark.parametrize("chain", ["aggregate", "per_robot"])
+def test_two_arm_training_on_a_one_arm_set_is_refused(chain):
+    with pytest.raises(ValueError, match="needs clips with both hands' chains.*one-arm demonstration"):
+        MoveEnv(EnvConfig(object="coffee_table", chain=chain, num_envs=W, device="cpu"))
+
+
+def test_two_robots_on_an_object_too_small_for_two_grasps_is_refused():
+    with pytest.raises(ValueError, match="two robots need two grasps 0.2 m apart on the standing_lamp"):
+        MoveEnv(EnvConfig(object="standing_lamp", demos="two-arm-symmetric", demo_category="table", chain="per_robot",
+                          num_envs=W, device="cpu"))
+
+
+def test_train_cli_bad_two_arm_input_is_one_line(tmp_path, capsys):
+    from robotmover.cli import main
+
+    rc = main(["train", "--object", "coffee_table", "--chain", "per-robot", "--num-envs", "2", "--iterations", "1",
+               "--device", "cpu", "--run-dir", str(tmp_path / "run"), "--no-eval"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc != 0 and err[-1].startswith("robotmover train: error: two-robot training")
+    assert not (tmp_path / "run").exists()
