@@ -87,6 +87,7 @@ def policy_metadata(env_cfg, data: dict, robot: dict | None = None) -> dict:
     joints = robot["joints"]
     by_name = lambda values: dict(zip(joints, values, strict=True))  # noqa: E731
     J = robot["observed_joints"]
+    R = env_cfg.robot_count
     return {
         "format": "robotmover-policy-2",
         "robotmover_version": robotmover.__version__,
@@ -109,10 +110,15 @@ def policy_metadata(env_cfg, data: dict, robot: dict | None = None) -> dict:
         },
         "gripper": {"closed": robot["gripper_closed"], "open": robot["gripper_open"],
                     "note": f"observation[{policy_dim(J) - 2}] = (q_gripper - closed) / (open - closed)"},
-        "observation": {"dim": policy_dim(J), "layout": observation_layout(J), "critic_dim": critic_dim(J)},
+        "robot_count": R,
+        "observation": {"dim": R * policy_dim(J), "layout": observation_layout(J), "critic_dim": R * critic_dim(J),
+                        **({"note": f"{R} robots: robot r's block is columns [r * {policy_dim(J)}, (r + 1) * "
+                                    f"{policy_dim(J)}), each laid out as `layout`"} if R > 1 else {})},
         "joints": list(joints),
         "action": {
-            "dim": len(robot["actions"]),
+            "dim": R * len(robot["actions"]),
+            **({"robots": f"{R} robots: robot r's block is columns [r * {len(robot['actions'])}, (r + 1) * "
+                          f"{len(robot['actions'])}), each laid out as `layout`"} if R > 1 else {}),
             "layout": _action_layout(sd, robot),
             "clip": env_cfg.action.clip,
             "scale": list(env_cfg.action.scale(env_cfg.mode)),

@@ -308,22 +308,24 @@ def _generator_key(name: str, seed: int, count: int, two_arm: str, style: str = 
     return key
 
 
-NAMED_SETS: dict[str, tuple[str, str]] = {
-    "two-arm-symmetric": ("coffee_table", "symmetric"),
-    "two-arm-asymmetric": ("coffee_table", "asymmetric"),
-    "two-arm-mixed": ("coffee_table", "both"),
+NAMED_SETS: dict[str, tuple[str, str, int]] = {
+    "two-arm-symmetric": ("coffee_table", "symmetric", 50),
+    "two-arm-asymmetric": ("coffee_table", "asymmetric", 50),
+    "two-arm-mixed": ("coffee_table", "both", 50),
 }
 """Default demonstration sets by name (``EnvConfig.demos`` / ``--demos`` take these as well as files):
-the synthetic two-arm coffee-table clips, symmetric, asymmetric or both alternating."""
+(object, two-arm style, clips) of synthetic two-arm coffee-table clips, symmetric, asymmetric or both
+alternating; 50 clips each, so the held-out split (every 5th) has 10, as the chair set's."""
 
 
 def named_reference_bank(name: str, *, seed: int = 0, count: int | None = None, cache_dir=None) -> ReferenceBank:
     """The cached default set called ``name`` (a key of :data:`NAMED_SETS`), generated on first use."""
     try:
-        obj, style = NAMED_SETS[name]
+        obj, style, default_count = NAMED_SETS[name]
     except KeyError:
         raise ValueError(f"unknown demonstration set {name!r}; named sets: {', '.join(NAMED_SETS)}") from None
-    return default_reference_bank(obj, seed=seed, count=count, style=style, cache_dir=cache_dir)
+    return default_reference_bank(obj, seed=seed, count=default_count if count is None else count, style=style,
+                                  cache_dir=cache_dir)
 
 
 def default_demo_file(category: str = "chair", *, seed: int = 0, count: int | None = None,
