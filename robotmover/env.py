@@ -759,13 +759,15 @@ class MoveEnv:
         """Whether every clip of the bank is a two-arm clip (both hands' chains exist)."""
         return bool(np.all(self.bank.two_arm_style != 0))
 
-    def _reference_arm_nodes(self, clip: np.ndarray, frame: np.ndarray) -> np.ndarray:
+    def _reference_arm_nodes(self, clip: np.ndarray, frame: np.ndarray, world: int | None = None) -> np.ndarray:
         """Both arms' human chains at each world's (clip, frame), aligned onto the world [m],
-        numpy [num_envs, 2, 6, 3] (0 left, 1 right; a host computation for rollouts)."""
+        numpy [num_envs, 2, 6, 3] (0 left, 1 right; a host computation for rollouts). ``world``: the
+        arrays are that one world's ([1]) and so is the result."""
         b = self.bank
         f = np.minimum(frame, b.clip_length[clip] - 1)
         nodes = b.arm_chain_nodes[b.clip_start[clip] + f].astype(np.float64)  # [W, 2, 6, 3]
-        a = self.resets.placement.align.numpy().astype(np.float64)  # [W, 3] (dx, dy, dyaw)
+        align = self.resets.placement.align
+        a = (align.numpy() if world is None else align[world:world + 1].numpy()).astype(np.float64)  # (dx, dy, dyaw)
         c, s = np.cos(a[:, 2])[:, None, None], np.sin(a[:, 2])[:, None, None]
         x, y = nodes[..., 0], nodes[..., 1]
         return np.stack([c * x - s * y + a[:, 0, None, None], s * x + c * y + a[:, 1, None, None], nodes[..., 2]],

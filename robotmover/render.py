@@ -44,6 +44,10 @@ __all__ = ["HUMAN_COLOR", "ROBOT_COLOR", "RenderUnavailable", "RolloutRenderer",
 HUMAN_COLOR = (0.90, 0.10, 0.10, 1.0)
 """Human (reference) Interaction Chain, RGBA; the same red as the USD rollout's ``human`` curve."""
 ROBOT_COLOR = (0.10, 0.40, 0.95, 1.0)
+ROBOT_COLORS = (ROBOT_COLOR, (0.10, 0.75, 0.25, 1.0))
+"""Robot chains by robot slot: blue, then green (the second robot of a collaborating pair)."""
+HUMAN_ARM_COLORS = ((0.95, 0.50, 0.40, 1.0), (0.60, 0.05, 0.30, 1.0))
+"""A two-arm set's left and right human chains: light and dark red."""
 """Robot Interaction Chain, RGBA; the USD rollout's ``robot`` blue."""
 _REFERENCE_BOX = (0.90, 0.10, 0.10, 0.18)
 _ROBOT_RGBA = (0.92, 0.76, 0.12, 0.55)  # see-through: the robot chain runs inside its links
@@ -215,10 +219,19 @@ class RolloutRenderer:
             return np.array(a.numpy(), dtype=np.float64)
 
         chains, ref, ep = env.chain.chains, env.reference.frame, env.episode.ep
-        n = int(chains.node_count[w:w + 1, 0].numpy()[0])  # the world's (one) robot
+        robots = []
+        for k in range(getattr(env, "robot_count", 1)):  # every robot of the world (one, or two collaborating)
+            n = int(chains.node_count[w:w + 1, k].numpy()[0])
+            robots.append(host(chains.nodes[w, k])[:n])
+        out = {}
+        if getattr(env, "two_arm", False):  # both arms' human chains of a two-arm set
+            clip, frame = ep.clip[w:w + 1].numpy(), ep.frame[w:w + 1].numpy()
+            out["ref_arm_nodes"] = env._reference_arm_nodes(clip, frame, world=w)[0]
         return {
+            **out,
+            "robots_nodes": robots,
             "body_q": host(env.state0.body_q[w * B:(w + 1) * B]),
-            "robot_nodes": host(chains.nodes[w, 0])[:n],
+            "robot_nodes": robots[0],
             "ref_nodes": host(ref.nodes[w]),
             "ref_obj_pos": host(ref.obj_pos[w:w + 1])[0],
             "ref_obj_quat": host(ref.obj_quat[w:w + 1])[0],
@@ -301,16 +314,24 @@ class RolloutRenderer:
                 R = quat_to_matrix(s["ref_obj_quat"])
                 center = s["ref_obj_pos"] + R @ self._object_center
                 self._add_geom(mj.mjtGeom.mjGEOM_BOX, self._object_half, center, R, _REFERENCE_BOX)
-                self._add_chain(s["ref_nodes"], HUMAN_COLOR)
-            if len(s["robot_nodes"]) >= 2:
-                self._add_chain(s["robot_nodes"], ROBOT_COLOR)
+                if len(s["robots_nodes"]) == 1:  # two robots imitate the arms' chains, not the bank's
+                    self._add_chain(s["ref_nodes"], HUMAN_COLOR)
+                for k, nodes in enumerate(s.get("ref_arm_nodes", ())):
+                    self._add_chain(nodes, HUMAN_ARM_COLORS[k])
+            for k, nodes in enumerate(s["robots_nodes"]):
+                if len(nodes) >= 2:
+                    self._add_chain(nodes, ROBOT_COLORS[k % len(ROBOT_COLORS)])
             r, k = divmod(i, self.cols)
             # OpenGL's origin is bottom-left; row 0 of the tiling is the top
             rect = mj.MjrRect(k * self.width, (self.rows - 1 - r) * self.height, self.width, self.height)
             mj.mjr_render(rect, self.scene, self._ctx)
             line = text if text is not None else (
                 f"t {s['step'] * self.env.dt:5.2f} s   clip {names[s['clip']]}   world {world}")
-            legend = "blue: robot chain" + ("   red: human chain, reference" if self.show_reference else "")
+            if len(s["robots_nodes"]) > 1:
+                legend = "blue / green: robot chains" + (
+                    "   light / dark red: left / right arm chains, reference" if self.show_reference else "")
+            else:
+                legend = "blue: robot chain" + ("   red: human chain, reference" if self.show_reference else "")
             mj.mjr_overlay(mj.mjtFont.mjFONT_NORMAL.value, mj.mjtGridPos.mjGRID_TOPLEFT.value, rect, line, "",
                            self._ctx)
             mj.mjr_overlay(mj.mjtFont.mjFONT_NORMAL.value, mj.mjtGridPos.mjGRID_BOTTOMLEFT.value, rect, legend, "",

@@ -91,14 +91,8 @@ class LiveViewer:
         v.begin_frame(t)
         v.log_state(env.state0)
         W = env.num_envs
-        robot = env.chain.chains.nodes.numpy()[:, 0]  # each world's (one) robot
-        count = env.chain.chains.node_count.numpy()[:, 0]
-        starts, ends = [], []
-        for w in range(W):
-            n = int(count[w])
-            if n >= 2:
-                starts.append(robot[w, :n - 1])
-                ends.append(robot[w, 1:n])
+        nodes_all = env.chain.chains.nodes.numpy()  # [W, robots, nodes, 3]
+        count_all = env.chain.chains.node_count.numpy()
         dev = env.wp_device
 
         def lines(name, s, e, color):
@@ -108,11 +102,27 @@ class LiveViewer:
             else:
                 v.log_lines(name, None, None, color, hidden=True)
 
-        lines("chains/robot", starts, ends, (0.10, 0.40, 0.95))
+        for k in range(nodes_all.shape[1]):  # every robot of a world (two when they collaborate)
+            robot, count = nodes_all[:, k], count_all[:, k]
+            starts, ends = [], []
+            for w in range(W):
+                n = int(count[w])
+                if n >= 2:
+                    starts.append(robot[w, :n - 1])
+                    ends.append(robot[w, 1:n])
+            lines("chains/robot" if k == 0 else f"chains/robot_{k}", starts, ends,
+                  ((0.10, 0.40, 0.95), (0.10, 0.75, 0.25))[k % 2])
         if self.show_reference:
             human = env.reference.frame.nodes.numpy()
-            lines("chains/human", [human[w, :-1] for w in range(W)], [human[w, 1:] for w in range(W)],
-                  (0.90, 0.10, 0.10))
+            if nodes_all.shape[1] == 1:  # two robots imitate the arms' chains, not the bank's
+                lines("chains/human", [human[w, :-1] for w in range(W)], [human[w, 1:] for w in range(W)],
+                      (0.90, 0.10, 0.10))
+            if getattr(env, "two_arm", False):
+                ep = env.episode.ep
+                arms = env._reference_arm_nodes(ep.clip.numpy(), ep.frame.numpy())
+                for k, (arm, color) in enumerate(zip(("left", "right"), ((0.95, 0.50, 0.40), (0.60, 0.05, 0.30)))):
+                    lines(f"chains/human_{arm}", [arms[w, k, :-1] for w in range(W)],
+                          [arms[w, k, 1:] for w in range(W)], color)
         v.end_frame()
 
     def close(self) -> pathlib.Path | None:
