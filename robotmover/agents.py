@@ -217,7 +217,14 @@ class TeleopAgent:
 
 
 def make_agent(name: str, env, *, seed: int = 0):
-    """The scripted agent called ``name`` (one of :data:`AGENTS`) for ``env``."""
+    """The scripted agent called ``name`` (one of :data:`AGENTS`) for ``env``.
+
+    Raises:
+        ValueError: an unknown name, or a one-robot agent (scripted, teleoperation) for a world of two robots.
+    """
+    if name in ("scripted", "teleop_root", "teleop_root_arm") and getattr(env, "robot_count", 1) > 1:
+        raise ValueError(f"the {name} agent drives one robot; these worlds hold {env.robot_count} "
+                         "(EnvConfig.chain=per_robot): use zero or random, or a trained checkpoint")
     if name == "zero":
         return ZeroAgent(env)
     if name == "scripted":

@@ -41,7 +41,7 @@ def register(subparsers) -> None:
         description="Train a RobotMover (or baseline) policy. With no arguments: chair, SD, RobotMover on the default "
                     "synthetic demonstrations, CPU-sized without a GPU. With --resume, continue a run as it was "
                     "configured: --iterations is then the run's new total (default: the saved total), and the flags "
-                    "that define a run (--object, --mode, --method, --num-envs, --seed, --demos, --set, --run-dir) "
+                    "that define a run (--object, --mode, --method, --num-envs, --seed, --demos, --chain, --set, --run-dir) "
                     "are refused.",
         epilog="Every other setting is a config field: `robotmover config` lists them all (type, default, meaning); "
                "set any with --set NAME=VALUE.")
