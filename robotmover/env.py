@@ -731,7 +731,7 @@ class MoveEnv:
             "ref_obj_quat": (ref.obj_quat, None),
             "gripper_contact": (self.gripper_contact, None),
             "gripper_force": (self._robot0.gripper_force, None),
-            "terms": (self.rewards.terms, None),
+            "terms": (self.rewards.terms if self.robot_count == 1 else self.rewards.terms[0], None),
             "clip": (ep.clip, None),
             "frame": (ep.frame, None),
             "track_sum": (self.rewards.track_sum, None),

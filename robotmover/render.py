@@ -186,7 +186,7 @@ class RolloutRenderer:
         B = env.index.body_count
         self._B = B
         self._object_body = env.index.object.body
-        self._root_body = env.index.robot.root_body
+        self._root_body = env.index.robots[0].root_body  # the camera follows robot 0 (and the object)
         self._mujoco = mujoco
 
     def _color_geoms(self, env) -> None:

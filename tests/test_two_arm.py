@@ -257,6 +257,26 @@ def test_two_robot_rollout_chains_name_both_robots_and_both_arms(two_env):
     assert chains["robot_1"].shape == (6, 3)
 
 
+def test_two_robot_video_frame_draws_both_robots_chains(two_env):
+    """A rendered frame of a 2-robot world holds robot 1's chain colour (green) and robot 0's (blue)."""
+    from robotmover.render import ROBOT_COLORS, RolloutRenderer, gl_backend
+
+    backend, why = gl_backend()
+    if backend is None:
+        pytest.skip(why)
+    two_env.reset()
+    two_env.step(torch.zeros(W, two_env.num_actions))
+    renderer = RolloutRenderer(two_env, worlds=[0], width=320, height=240, show_reference=False)
+    try:
+        img = renderer.render().astype(int)
+    finally:
+        renderer.close() if hasattr(renderer, "close") else None
+    for color in ROBOT_COLORS:
+        target = np.array(color[:3]) * 255
+        near = np.abs(img - target).max(axis=-1) < 40
+        assert near.sum() > 20, f"no pixels of chain colour {color}"
+
+
 # ------------------------------------------------------------------------------------ bad input
 @pytest.mark.parametrize("chain", ["aggregate", "per_robot"])
 def test_two_arm_training_on_a_one_arm_set_is_refused(chain):
