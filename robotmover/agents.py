@@ -101,15 +101,16 @@ class ScriptedAgent:
         self._scale = torch.tensor(env.config.action.sd_scale, dtype=torch.float32, device=env.torch_device)
         self._actions = torch.zeros(env.num_envs, env.num_actions, device=env.torch_device)
 
-    def base_twist(self):
-        """The desired base twist (vx, vy, wz) in the robot-plane frame, [num_envs, 3] torch."""
+    def base_twist(self, robot: int = 0):
+        """The desired base twist (vx, vy, wz) of robot slot ``robot`` in its robot-plane frame,
+        [num_envs, 3] torch."""
         import torch
         import warp as wp
 
         env = self.env
         W, B = env.num_envs, env.index.body_count
         body_q = wp.to_torch(env.state0.body_q).view(W, B, 7)
-        ob, rb = env.index.object.body, env.index.robot.root_body
+        ob, rb = env.index.object.body, env.index.robots[robot].root_body
         p_o, q_o = body_q[:, ob, :3], body_q[:, ob, 3:]
         p_b, q_b = body_q[:, rb, :3], body_q[:, rb, 3:]
         ref = env.reference.frame
@@ -137,12 +138,14 @@ class ScriptedAgent:
         return local
 
     def __call__(self, obs):
-        twist = self.base_twist()
         a = self._actions
         a.zero_()
-        a[:, 0] = twist[:, 0] / self._scale[0]
-        a[:, 1] = twist[:, 1] / self._scale[1]
-        a[:, 5] = twist[:, 2] / self._scale[5]
+        A = getattr(self.env, "robot_actions", self.env.num_actions)
+        for k in range(getattr(self.env, "robot_count", 1)):  # two robots: each moves as if rigidly holding
+            twist = self.base_twist(k)
+            a[:, k * A + 0] = twist[:, 0] / self._scale[0]
+            a[:, k * A + 1] = twist[:, 1] / self._scale[1]
+            a[:, k * A + 5] = twist[:, 2] / self._scale[5]
         return a
 
 
@@ -220,11 +223,11 @@ def make_agent(name: str, env, *, seed: int = 0):
     """The scripted agent called ``name`` (one of :data:`AGENTS`) for ``env``.
 
     Raises:
-        ValueError: an unknown name, or a one-robot agent (scripted, teleoperation) for a world of two robots.
+        ValueError: an unknown name, or a one-robot agent (teleoperation) for a world of two robots.
     """
-    if name in ("scripted", "teleop_root", "teleop_root_arm") and getattr(env, "robot_count", 1) > 1:
+    if name in ("teleop_root", "teleop_root_arm") and getattr(env, "robot_count", 1) > 1:
         raise ValueError(f"the {name} agent drives one robot; these worlds hold {env.robot_count} "
-                         "(EnvConfig.chain=per_robot): use zero or random, or a trained checkpoint")
+                         "(EnvConfig.chain=per_robot): use scripted, zero or random, or a trained checkpoint")
     if name == "zero":
         return ZeroAgent(env)
     if name == "scripted":

@@ -250,6 +250,26 @@ def test_two_robot_reward_is_the_sum_of_each_robots_single_robot_reward(two_env)
         prev = actions
 
 
+def test_scripted_agent_drives_each_robot_in_its_own_block(two_env):
+    """The scripted ceiling moves both robots as if rigidly holding the object: robot r's base twist
+    (columns 0, 1, 5 of its block) from its own lever arm, nothing else."""
+    from robotmover.agents import make_agent
+
+    two_env.reset()
+    two_env.step(torch.zeros(W, two_env.num_actions))
+    a = make_agent("scripted", two_env)(two_env.get_observations()).numpy()
+    A = two_env.robot_actions
+    for r in range(2):
+        block = a[:, r * A:(r + 1) * A]
+        twist = two_env.config.action.sd_scale
+        np.testing.assert_allclose(block[:, [0, 1, 5]] * np.array(twist)[[0, 1, 5]],
+                                   make_agent("scripted", two_env).base_twist(r).numpy(), rtol=1e-5, atol=1e-6)
+        assert np.all(np.delete(block, [0, 1, 5], axis=1) == 0.0)
+    assert not np.allclose(a[:, :A], a[:, A:]), "the two robots' lever arms differ"
+    with pytest.raises(ValueError, match="teleop_root agent drives one robot"):
+        make_agent("teleop_root", two_env)
+
+
 def test_two_robot_rollout_chains_name_both_robots_and_both_arms(two_env):
     chains, valid = two_env.rollout_chains(two_env.snapshot(), 0)
     assert set(chains) == {"human", "human_left", "human_right", "robot", "robot_1"}
