@@ -119,6 +119,29 @@ def test_demos_generate_two_arm_sets_are_labelled(tmp_path):
     assert set(NAMED_SETS) == {"two-arm-symmetric", "two-arm-asymmetric", "two-arm-mixed"}
 
 
+def test_import_omomo_two_arm_keeps_one_labelled_set(tmp_path, monkeypatch, two_arm_demos):
+    """`import-omomo --two-arm symmetric` keeps the unlabelled two-arm clips the classifier calls symmetric
+    (the OMOMO reader is replaced by synthetic clips stripped of their labels)."""
+    import robotmover.demos.omomo as omomo
+    from robotmover.cli import main
+
+    unlabelled = [d.replace(meta={}, source=f"omomo:fake.p:{d.name}") for d in two_arm_demos]
+
+    class Report:
+        def format(self):
+            return "fake OMOMO report"
+
+    monkeypatch.setattr(omomo, "load_omomo", lambda *a, **k: (unlabelled, Report()))
+    (tmp_path / "fake.p").write_bytes(b"")
+    for style in ("symmetric", "asymmetric"):
+        out = tmp_path / f"omomo_{style}.npz"
+        assert main(["demos", "import-omomo", str(tmp_path / "fake.p"), "--objects", "table", "--two-arm", style,
+                     "--out", str(out)]) == 0
+        demos, bank = load_demos(out)
+        assert bank.two_arm_set == style
+        assert [d.name for d in demos] == [d.name for d in two_arm_demos if d.meta["two_arm_style"] == style]
+
+
 # ------------------------------------------------------------------------------------ two robots
 @pytest.fixture(scope="module")
 def one_env():
