@@ -5,9 +5,12 @@
 #   METHODS="robotmover rl" ENVS=4096 MINUTES=7 OBJECT=chair MODE=sd SEEDS="0" tools/gpu_train.sh
 #   RUNS="rm-kl01|robotmover|;rm-kl05|robotmover|--set ppo.desired_kl=0.05" tools/gpu_train.sh
 #   RESUME=1 RUNS="rm-kl01||;rm-kl05||" MINUTES=7 tools/gpu_train.sh   # continue runs unpacked under runs/gpu/
+#   RUNS="chair-sd-rm||;chair-sd-rlik|rl_ik|" tools/gpu_train.sh   # an empty method resumes that run
 #
 # Each run is runs/gpu/<object>-<mode>-<method>-s<seed>; its final checkpoint is evaluated on the
-# held-out clips (10 clips x 5 seeds). Logs, eval.json and a slim tarball of every run go to $OUT.
+# held-out clips (10 clips x 5 seeds). Each run folder, with its train/eval logs and eval.json, is
+# packed into $OUT/<run>.tgz (no model_N.pt; latest.pt keeps the optimizer, best.pt is slimmed), one
+# file per run because a device call returns at most 8 files of 16 MiB.
 set -uo pipefail
 export PYTHONUNBUFFERED=1 MPLBACKEND=Agg WARP_CACHE_PATH=${WARP_CACHE_PATH:-/tmp/warpcache}
 OUT=${OUT:-/tmp/out}; mkdir -p "$OUT" runs/gpu
@@ -25,7 +28,7 @@ IFS=';' read -ra specs <<<"$RUNS"
 for spec in "${specs[@]}"; do
   [[ -z $spec ]] && continue
   IFS='|' read -r name method flags <<<"$spec"
-  if [[ $RESUME == 1 ]]; then
+  if [[ $RESUME == 1 || -z $method ]]; then
     args=(--resume "runs/gpu/$name")
   else
     # shellcheck disable=SC2206
@@ -33,23 +36,24 @@ for spec in "${specs[@]}"; do
           --run-dir "runs/gpu/$name" $flags)
   fi
   python3 -m robotmover.cli train "${args[@]}" --max-minutes "$MINUTES" --no-eval --video-interval 0 \
-    >"$OUT/train-$name.log" 2>&1 &
+    >"runs/gpu/$name.train.log" 2>&1 &
   pids+=($!)
 done
 for p in "${pids[@]}"; do wait "$p"; done
 for d in runs/gpu/*/; do
   name=$(basename "$d")
-  python3 -m robotmover.cli eval --checkpoint "$d" --clips 10 --seeds 5 --out "$d" >"$OUT/eval-$name.log" 2>&1
-  cp "$d/eval.json" "$OUT/eval-$name.json" 2>/dev/null
-  if [[ -f $d/checkpoints/best.pt ]]; then  # the policy the quick held-out evaluations liked best
-    python3 -m robotmover.cli eval --checkpoint "$d/checkpoints/best.pt" --clips 10 --seeds 5 --out "$d/best" \
-      >"$OUT/eval-best-$name.log" 2>&1
-    cp "$d/best/eval.json" "$OUT/eval-best-$name.json" 2>/dev/null
+  [[ -f runs/gpu/$name.train.log ]] && mv "runs/gpu/$name.train.log" "$d/train.log"
+  if [[ ${EVAL:-1} == 1 ]]; then  # EVAL=0: pack only (a run that goes on in the next call)
+  python3 -m robotmover.cli eval --checkpoint "$d" --clips 10 --seeds 5 --out "$d" >"$d/eval.log" 2>&1
   fi
+  if [[ ${EVAL:-1} == 1 && -f $d/checkpoints/best.pt ]]; then  # the policy the quick held-out evaluations liked best
+    python3 tools/slim_checkpoint.py "$d/checkpoints/best.pt" "$d/checkpoints/best.pt" >/dev/null 2>&1
+    python3 -m robotmover.cli eval --checkpoint "$d/checkpoints/best.pt" --clips 10 --seeds 5 --out "$d/best" \
+      >"$d/best-eval.log" 2>&1
+  fi
+  tar -czf "$OUT/$name.tgz" --exclude='model_*.pt' "$d"
 done
-# slim run folders: config, progress, events, latest checkpoint (optimizer kept: it resumes)
-tar -czf "$OUT/runs.tgz" --exclude='model_*.pt' runs/gpu
-grep -h "overflow\|Overflow" "$OUT"/train-*.log | sort | uniq -c | head -5
+grep -h "overflow\|Overflow" runs/gpu/*/train.log | sort | uniq -c | head -5
 printf '%-34s %9s %8s %8s\n' run iters score std
 for d in runs/gpu/*/; do
   python3 - "$d" <<'PY'
