@@ -177,23 +177,28 @@ def bench_training(mode, worlds, args):
 
 
 def check_graph(mode, worlds, args):
-    """Captured and eager envs, same seed and actions: the largest observation difference."""
+    """Captured and eager envs, same seed and actions: the largest observation difference, beside that of
+    two eager envs (the device's own run-to-run spread: float atomics in contact and constraint
+    assembly sum in a varying order on a GPU, and contact dynamics amplify it step by step)."""
     import numpy as np
     import torch
 
     from robotmover.config import EnvConfig
     from robotmover.env import MoveEnv
 
-    envs = [MoveEnv(EnvConfig(num_envs=worlds, device=args.device, mode=mode, cuda_graph=g)) for g in (True, False)]
+    envs = [MoveEnv(EnvConfig(num_envs=worlds, device=args.device, mode=mode, cuda_graph=g))
+            for g in (True, False, False)]
     gen = torch.Generator(device="cpu").manual_seed(1)
-    per_step = []
+    per_step, eager_per_step = [], []
     start = [e.get_observations()["critic"].cpu().numpy() for e in envs]
     for _ in range(args.steps):
         a = (torch.rand(worlds, envs[0].num_actions, generator=gen) - 0.5).to(envs[0].torch_device)
         outs = [e.step(a)[0]["critic"].cpu().numpy() for e in envs]
         per_step.append(float(np.abs(outs[0] - outs[1]).max()))
+        eager_per_step.append(float(np.abs(outs[2] - outs[1]).max()))
     return {"mode": mode, "worlds": worlds, "steps": args.steps, "start_abs_obs_diff": float(np.abs(start[0] - start[1]).max()),
             "max_abs_obs_diff_per_step": per_step, "max_abs_obs_diff": max(per_step),
+            "eager_vs_eager_per_step": eager_per_step, "eager_vs_eager_max": max(eager_per_step),
             "graph_captured": envs[0]._graph is not None}
 
 
@@ -248,6 +253,8 @@ def main(argv=None) -> int:
     for c in checks:
         print(f"graph vs eager {c['mode']} {c['worlds']} worlds: start {c['start_abs_obs_diff']:.1e}, per step "
               + ", ".join(f"{d:.1e}" for d in c["max_abs_obs_diff_per_step"]) + f" (captured: {c['graph_captured']})")
+        print(f"eager vs eager {c['mode']} {c['worlds']} worlds: per step "
+              + ", ".join(f"{d:.1e}" for d in c["eager_vs_eager_per_step"]))
     return 0
 
 

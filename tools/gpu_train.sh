@@ -6,6 +6,7 @@
 #   RUNS="rm-kl01|robotmover|;rm-kl05|robotmover|--set ppo.desired_kl=0.05" tools/gpu_train.sh
 #   RESUME=1 RUNS="rm-kl01||;rm-kl05||" MINUTES=7 tools/gpu_train.sh   # continue runs unpacked under runs/gpu/
 #   RUNS="chair-sd-rm||;chair-sd-rlik|rl_ik|" tools/gpu_train.sh   # an empty method resumes that run
+#   EVAL=0: no evaluation (the runs go on next call); BEST_EVAL=0: evaluate latest.pt only
 #
 # Each run is runs/gpu/<object>-<mode>-<method>-s<seed>; its final checkpoint is evaluated on the
 # held-out clips (10 clips x 5 seeds). Each run folder, with its train/eval logs and eval.json, is
@@ -46,7 +47,7 @@ for d in runs/gpu/*/; do
   if [[ ${EVAL:-1} == 1 ]]; then  # EVAL=0: pack only (a run that goes on in the next call)
   python3 -m robotmover.cli eval --checkpoint "$d" --clips 10 --seeds 5 --out "$d" >"$d/eval.log" 2>&1
   fi
-  if [[ ${EVAL:-1} == 1 && -f $d/checkpoints/best.pt ]]; then  # the policy the quick held-out evaluations liked best
+  if [[ ${EVAL:-1} == 1 && ${BEST_EVAL:-1} == 1 && -f $d/checkpoints/best.pt ]]; then  # the policy the quick held-out evaluations liked best
     python3 tools/slim_checkpoint.py "$d/checkpoints/best.pt" "$d/checkpoints/best.pt" >/dev/null 2>&1
     python3 -m robotmover.cli eval --checkpoint "$d/checkpoints/best.pt" --clips 10 --seeds 5 --out "$d/best" \
       >"$d/best-eval.log" 2>&1
