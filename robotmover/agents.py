@@ -83,13 +83,14 @@ class ScriptedAgent:
     With the object taken as rigidly held, a desired object twist (v_o, w) at the object root
     needs the base twist ``v_b = v_o + w x (p_b - p_o)``, ``w_b = w``. The desired twist is the
     reference's velocity plus proportional feedback on the position and heading error
-    (``gain_pos`` [1/s], ``gain_yaw`` [1/s]); in worlds driven by a user command
+    (``gain_pos`` [1/s], ``gain_yaw`` [1/s]; a heading gain of 3/s halves the heading error of 1/s on
+    the stick, 0.21 -> 0.09 rad, and lifts the chair and table too: docs/results.md section 1); in worlds driven by a user command
     (``env.set_command``) it is the command's velocity. The base command is expressed in the
     robot-plane frame and divided by the env's action scale (so it is clipped where a policy's
     action would be). It reads poses only: velocities jitter with the contacts.
     """
 
-    def __init__(self, env, *, gain_pos: float = 1.0, gain_yaw: float = 1.0):
+    def __init__(self, env, *, gain_pos: float = 1.0, gain_yaw: float = 3.0):
         import torch
 
         if env.config.mode != "sd":
