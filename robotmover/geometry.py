@@ -7,6 +7,11 @@ Conventions: world z up, metres, seconds, radians. Quaternions are ``(x, y, z, w
 Newton order) and rotate vectors from the body frame to the world frame. Every function
 broadcasts over leading dimensions (``[...]``) and returns float64 arrays.
 
+The rotation algebra (products, rotating vectors, matrix / axis-angle conversions, slerp,
+finite-difference angular velocity) is ``scipy.spatial.transform.Rotation``, whose quaternion order
+is also ``(x, y, z, w)``; these functions are thin wrappers that keep the array interface. scipy
+normalises every quaternion it is given and rejects a zero one (``ValueError``).
+
 These are also the reference implementations the GPU kernels are tested against:
 :func:`object_plane_frame`, :func:`to_object_plane`, :func:`chain_dirs_from_nodes` and
 :func:`yaw_from_quat` define the object-plane frame and the Interaction Chain directions.
@@ -15,6 +20,7 @@ These are also the reference implementations the GPU kernels are tested against:
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 __all__ = [
     "angular_velocity",
@@ -23,7 +29,6 @@ __all__ = [
     "closest_to_identity",
     "chain_dirs_from_nodes",
     "object_plane_frame",
-    "quat_conjugate",
     "quat_continuous",
     "quat_from_axis_angle",
     "quat_from_matrix",
@@ -31,9 +36,7 @@ __all__ = [
     "quat_multiply",
     "quat_normalize",
     "quat_rotate",
-    "quat_rotate_inverse",
     "quat_slerp",
-    "quat_to_axis_angle",
     "quat_to_matrix",
     "rotate_z",
     "smoothstep",
@@ -61,87 +64,45 @@ def smoothstep(u) -> np.ndarray:
     return u * u * (3.0 - 2.0 * u)
 
 
+def _writable(x) -> np.ndarray:
+    """A float64 copy: scipy's compiled routines reject read-only buffers (``np.broadcast_to`` views,
+    the frozen arrays of a ``Demonstration``)."""
+    return np.array(x, dtype=np.float64)
+
+
+def _rotation(q) -> Rotation:
+    """scipy Rotation of quaternions [..., 4] in the (x, y, z, w) order (scipy's own, scalar last)."""
+    return Rotation.from_quat(_writable(q))
+
+
 def quat_normalize(q) -> np.ndarray:
-    """Unit quaternions, shape [..., 4]."""
+    """Unit quaternions, shape [..., 4] (a zero quaternion stays zero rather than raising)."""
     q = _f64(q)
     return q / np.maximum(np.linalg.norm(q, axis=-1, keepdims=True), _EPS)
 
 
-def quat_conjugate(q) -> np.ndarray:
-    """Conjugate (the inverse of a unit quaternion), shape [..., 4]."""
-    q = _f64(q)
-    return np.concatenate([-q[..., :3], q[..., 3:]], axis=-1)
-
-
 def quat_multiply(a, b) -> np.ndarray:
-    """Hamilton product ``a * b`` (apply ``b`` first, then ``a``), shape [..., 4]."""
-    a, b = _f64(a), _f64(b)
-    ax, ay, az, aw = np.moveaxis(a, -1, 0)
-    bx, by, bz, bw = np.moveaxis(b, -1, 0)
-    return np.stack(
-        [
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz,
-        ],
-        axis=-1,
-    )
+    """Hamilton product ``a * b`` (apply ``b`` first, then ``a``) of unit quaternions, shape [..., 4]."""
+    return (_rotation(a) * _rotation(b)).as_quat()
 
 
 def quat_rotate(q, v) -> np.ndarray:
-    """Rotate vectors ``v`` [..., 3] by unit quaternions ``q`` [..., 4]."""
-    q, v = _f64(q), _f64(v)
-    u, w = q[..., :3], q[..., 3:4]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
-
-
-def quat_rotate_inverse(q, v) -> np.ndarray:
-    """Rotate vectors ``v`` [..., 3] by the inverse of unit quaternions ``q`` [..., 4]."""
-    return quat_rotate(quat_conjugate(q), v)
+    """Rotate vectors ``v`` [..., 3] by unit quaternions ``q`` [..., 4] (leading dims broadcast)."""
+    return _rotation(q).apply(_writable(v))
 
 
 def quat_to_matrix(q) -> np.ndarray:
     """Rotation matrices [..., 3, 3] of unit quaternions [..., 4] (columns = body axes in world)."""
-    x, y, z, w = np.moveaxis(quat_normalize(q), -1, 0)
-    m = np.stack(
-        [
-            1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
-            2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
-            2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y),
-        ],
-        axis=-1,
-    )
-    return m.reshape(m.shape[:-1] + (3, 3))
+    return _rotation(q).as_matrix()
 
 
 def quat_from_matrix(m) -> np.ndarray:
     """Unit quaternions [..., 4] (``w >= 0``) of rotation matrices [..., 3, 3].
 
-    Uses the numerically stable largest-component branch (Shepperd's method) per element, so
-    rotations near 180 degrees convert as accurately as small ones.
+    scipy's conversion picks the largest-component branch per element, so rotations near 180
+    degrees convert as accurately as small ones.
     """
-    m = _f64(m)
-    m00, m01, m02 = m[..., 0, 0], m[..., 0, 1], m[..., 0, 2]
-    m10, m11, m12 = m[..., 1, 0], m[..., 1, 1], m[..., 1, 2]
-    m20, m21, m22 = m[..., 2, 0], m[..., 2, 1], m[..., 2, 2]
-    # 4 * component^2 for w, x, y, z; the largest one is divided by least.
-    cands = np.stack(
-        [
-            np.stack([m21 - m12, m02 - m20, m10 - m01, 1.0 + m00 + m11 + m22], axis=-1),
-            np.stack([1.0 + m00 - m11 - m22, m01 + m10, m02 + m20, m21 - m12], axis=-1),
-            np.stack([m01 + m10, 1.0 - m00 + m11 - m22, m12 + m21, m02 - m20], axis=-1),
-            np.stack([m02 + m20, m12 + m21, 1.0 - m00 - m11 + m22, m10 - m01], axis=-1),
-        ],
-        axis=-2,
-    )  # [..., 4 branches, 4 (x, y, z, w)]
-    diag = np.stack([1.0 + m00 + m11 + m22, 1.0 + m00 - m11 - m22, 1.0 - m00 + m11 - m22,
-                     1.0 - m00 - m11 + m22], axis=-1)
-    best = np.argmax(diag, axis=-1)
-    q = np.take_along_axis(cands, best[..., None, None], axis=-2)[..., 0, :]
-    q = quat_normalize(q)
-    return np.where(q[..., 3:4] < 0.0, -q, q)
+    return Rotation.from_matrix(_writable(m)).as_quat(canonical=True)
 
 
 def closest_to_identity(axes) -> tuple[np.ndarray, list[int]]:
@@ -164,40 +125,12 @@ def closest_to_identity(axes) -> tuple[np.ndarray, list[int]]:
 
 def quat_from_axis_angle(rotvec) -> np.ndarray:
     """Unit quaternions [..., 4] of rotation vectors [..., 3] (axis * angle [rad])."""
-    r = _f64(rotvec)
-    angle = np.linalg.norm(r, axis=-1, keepdims=True)
-    half = 0.5 * angle
-    # sin(half)/angle -> 1/2 as angle -> 0 (Taylor keeps full precision for tiny rotations)
-    k = np.where(angle > 1e-8, np.sin(half) / np.maximum(angle, _EPS), 0.5 - angle * angle / 48.0)
-    return np.concatenate([r * k, np.cos(half)], axis=-1)
-
-
-def quat_to_axis_angle(q) -> np.ndarray:
-    """Rotation vectors [..., 3] (angle in [0, pi]) of unit quaternions [..., 4]."""
-    q = quat_normalize(q)
-    q = np.where(q[..., 3:4] < 0.0, -q, q)
-    v, w = q[..., :3], np.clip(q[..., 3:4], -1.0, 1.0)
-    s = np.linalg.norm(v, axis=-1, keepdims=True)
-    angle = 2.0 * np.arctan2(s, w)
-    k = np.where(s > 1e-8, angle / np.maximum(s, _EPS), 2.0 + s * s / 3.0)
-    return v * k
+    return Rotation.from_rotvec(_writable(rotvec)).as_quat()
 
 
 def axis_angle_to_matrix(rotvec) -> np.ndarray:
-    """Rotation matrices [..., 3, 3] of rotation vectors [..., 3] (Rodrigues' formula)."""
-    r = _f64(rotvec)
-    theta2 = np.sum(r * r, axis=-1)
-    theta = np.sqrt(theta2)
-    small = theta < 1e-6
-    safe = np.where(small, 1.0, theta)
-    # R = I + sin(t)/t [r]x + (1 - cos t)/t^2 [r]x^2, with Taylor terms for tiny angles
-    a = np.where(small, 1.0 - theta2 / 6.0, np.sin(safe) / safe)[..., None, None]
-    b = np.where(small, 0.5 - theta2 / 24.0, (1.0 - np.cos(safe)) / (safe * safe))[..., None, None]
-    rx, ry, rz = np.moveaxis(r, -1, 0)
-    zero = np.zeros_like(rx)
-    skew = np.stack([zero, -rz, ry, rz, zero, -rx, -ry, rx, zero], axis=-1).reshape(r.shape[:-1] + (3, 3))
-    eye = np.broadcast_to(np.eye(3), skew.shape)
-    return eye + a * skew + b * (skew @ skew)
+    """Rotation matrices [..., 3, 3] of rotation vectors [..., 3]."""
+    return Rotation.from_rotvec(_writable(rotvec)).as_matrix()
 
 
 def quat_from_yaw(yaw) -> np.ndarray:
@@ -285,23 +218,17 @@ def chain_dirs_from_nodes(nodes, heading, *, eps: float = 1e-9) -> np.ndarray:
 def quat_slerp(q0, q1, t) -> np.ndarray:
     """Spherical linear interpolation along the shortest arc, shape [..., 4].
 
+    ``q0 * exp(t * log(q0^-1 q1))``: the result lies in ``q0``'s hemisphere, is ``q0`` at ``t = 0``
+    and ``q1`` (up to sign) at ``t = 1``.
+
     Args:
         q0: start orientations, shape [..., 4].
         q1: end orientations, shape [..., 4].
         t: interpolation parameter in [0, 1], shape broadcastable to [...].
     """
-    q0, q1 = quat_normalize(q0), quat_normalize(q1)
-    t = _f64(t)[..., None]
-    dot = np.sum(q0 * q1, axis=-1, keepdims=True)
-    q1 = np.where(dot < 0.0, -q1, q1)
-    dot = np.abs(dot)
-    theta = np.arccos(np.clip(dot, -1.0, 1.0))
-    sin_theta = np.sin(theta)
-    near = sin_theta < 1e-6
-    safe = np.where(near, 1.0, sin_theta)
-    w0 = np.where(near, 1.0 - t, np.sin((1.0 - t) * theta) / safe)
-    w1 = np.where(near, t, np.sin(t * theta) / safe)
-    return quat_normalize(w0 * q0 + w1 * q1)
+    r0 = _rotation(q0)
+    step = (r0.inv() * _rotation(q1)).as_rotvec()  # angle in [0, pi]: the shortest arc
+    return (r0 * Rotation.from_rotvec(_f64(t)[..., None] * step)).as_quat()
 
 
 def quat_continuous(q) -> np.ndarray:
@@ -338,9 +265,9 @@ def angular_velocity(quat, dt: float) -> np.ndarray:
         quat: orientations (x, y, z, w), shape [T, 4], T >= 2.
         dt: sample spacing [s].
     """
-    q = quat_normalize(quat)
-    w = np.empty((len(q), 3))
-    w[1:-1] = quat_to_axis_angle(quat_multiply(q[2:], quat_conjugate(q[:-2]))) / (2.0 * dt)
-    w[0] = quat_to_axis_angle(quat_multiply(q[1], quat_conjugate(q[0]))) / dt
-    w[-1] = quat_to_axis_angle(quat_multiply(q[-1], quat_conjugate(q[-2]))) / dt
+    r = _rotation(quat)
+    w = np.empty((len(r), 3))
+    w[1:-1] = (r[2:] * r[:-2].inv()).as_rotvec() / (2.0 * dt)
+    w[0] = (r[1] * r[0].inv()).as_rotvec() / dt
+    w[-1] = (r[-1] * r[-2].inv()).as_rotvec() / dt
     return w

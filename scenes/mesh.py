@@ -29,6 +29,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from robotmover.geometry import closest_to_identity, quat_from_matrix
 
@@ -686,11 +687,6 @@ def _rotation_z_to(axis: np.ndarray) -> np.ndarray:
     a = a / np.linalg.norm(a)
     if a[2] < 0.0:
         a = -a  # a cylinder's axis has no direction
-    z = np.array([0.0, 0.0, 1.0])
-    v = np.cross(z, a)
-    c = float(a @ z)
-    if np.linalg.norm(v) < 1e-12:
-        return np.eye(3)
-    vx = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-    return np.eye(3) + vx + vx @ vx / (1.0 + c)
+    # one vector pair: scipy returns the rotation of smallest angle
+    return Rotation.align_vectors(a[None], [[0.0, 0.0, 1.0]])[0].as_matrix()
 

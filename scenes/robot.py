@@ -24,7 +24,7 @@ from xml.etree import ElementTree
 
 import numpy as np
 
-from robotmover.geometry import quat_rotate
+from robotmover.geometry import axis_angle_to_matrix, quat_from_axis_angle, quat_rotate
 
 __all__ = [
     "ARM_JOINTS",
@@ -550,11 +550,6 @@ class GripGeometry:
         return max(self.contact_angle - squeeze, closed)
 
 
-def _rot_y(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
 def fit_grip(builder, robot: RobotLayout, thickness: float, edge: float) -> GripGeometry:
     """Find where the finger closes on material of ``thickness`` held on the jaw, and (with
     ``robot.spec.finger_pad_conform``) re-pose the finger's pad to lie flat on it there.
@@ -598,7 +593,7 @@ def fit_grip(builder, robot: RobotLayout, thickness: float, edge: float) -> Grip
 
     def lowest(angle: float) -> float:
         """Lowest pad point over the material (x >= jaw_x - edge), wrist frame z, at ``angle``."""
-        pts = (_rot_y(sign * angle) @ local.T).T + pivot
+        pts = (axis_angle_to_matrix([0.0, sign * angle, 0.0]) @ local.T).T + pivot
         # the pad's edges over the material: clip the box's x-extent to the material's
         over = pts[:, 0] >= jaw_x - edge
         if over.all() or not over.any():
@@ -626,11 +621,11 @@ def fit_grip(builder, robot: RobotLayout, thickness: float, edge: float) -> Grip
     if spec.finger_pad_conform:
         # in the wrist frame at the contact angle the pad is axis-aligned, its inner (-z) face on the
         # material, centred over the jaw point; back in the finger frame that is:
-        R = _rot_y(sign * angle)
+        R = axis_angle_to_matrix([0.0, sign * angle, 0.0])
         centre_w = np.array([jaw_x, X_s[1], surface + half[2]])
         pos_f = R.T @ (centre_w - pivot)
         a = -sign * angle  # the pad's own rotation about y undoes the finger's
-        quat_f = np.array([0.0, np.sin(0.5 * a), 0.0, np.cos(0.5 * a)])
+        quat_f = quat_from_axis_angle([0.0, a, 0.0])
         import warp as wp
 
         builder.shape_transform[pad] = wp.transform(wp.vec3(*pos_f), wp.quat(*quat_f))

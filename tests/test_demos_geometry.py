@@ -16,7 +16,6 @@ from robotmover.geometry import (
     quat_multiply,
     quat_rotate,
     quat_slerp,
-    quat_to_axis_angle,
     quat_to_matrix,
     to_object_plane,
     yaw_from_quat,
@@ -34,7 +33,6 @@ def test_quaternion_conversions_agree_with_rodrigues():
     np.testing.assert_allclose(quat_rotate(q, v), np.einsum("nij,nj->ni", m, v), atol=1e-12)
     back = quat_from_matrix(m)
     np.testing.assert_allclose(np.abs(np.sum(back * q, axis=-1)), 1.0, atol=1e-12)  # same rotation up to sign
-    np.testing.assert_allclose(axis_angle_to_matrix(quat_to_axis_angle(q)), m, atol=1e-12)
 
 
 def test_quat_from_matrix_near_180_degrees():

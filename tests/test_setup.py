@@ -163,8 +163,7 @@ def test_finger_pad_lies_flat_on_the_grasped_material_at_the_contact_angle(obj):
     material's surface; the servo target squeezes past it by grip_torque / kp."""
     import newton
 
-    from robotmover.geometry import quat_rotate
-    from robotmover.scenes.robot import _rot_y
+    from robotmover.geometry import axis_angle_to_matrix, quat_rotate
 
     b, _, robot, obj_h, grip = build_template(WorldSpec(object=obj))
     spec = WorldSpec(object=obj).object_spec()
@@ -175,7 +174,7 @@ def test_finger_pad_lies_flat_on_the_grasped_material_at_the_contact_angle(obj):
     joint = next(j for j in range(len(b.joint_type)) if b.joint_child[j] == robot.finger_body)
     pivot = np.asarray(b.joint_X_p[joint], dtype=np.float64)[:3]
     face = np.array([[sx, sy, -1.0] for sx in (-1, 1) for sy in (-1, 1)]) * half
-    pts = (_rot_y(grip.contact_angle) @ (quat_rotate(X[3:], face) + X[:3]).T).T + pivot
+    pts = (axis_angle_to_matrix([0.0, grip.contact_angle, 0.0]) @ (quat_rotate(X[3:], face) + X[:3]).T).T + pivot
     jaw_z = -0.017  # RobotSpec.gripper_offset z: the fixed jaw's surface in the wrist frame
     np.testing.assert_allclose(pts[:, 2], jaw_z + spec.grasp.thickness, atol=1e-6)
     assert grip.pad_conformed and -1.57 <= grip.contact_angle < 0.0

@@ -459,17 +459,16 @@ def ic_placements(cfg: MetricsConfig) -> tuple[Placement, ...]:
 def _contact_offset(env, body_q: np.ndarray, ref_q: np.ndarray) -> dict:
     """How the gripper's start pose in the base frame differs from the default one: position offset
     (x, y, z) [m] and the angle of the relative rotation [rad]."""
-    from robotmover.geometry import quat_conjugate, quat_multiply, quat_rotate_inverse
+    from scipy.spatial.transform import Rotation
 
     rb, gb = env.index.robot.root_body, env.index.robot.gripper_body
 
     def local(q):
-        return (quat_rotate_inverse(q[rb, 3:], q[gb, :3] - q[rb, :3]), quat_multiply(quat_conjugate(q[rb, 3:]),
-                                                                                  q[gb, 3:]))
+        base = Rotation.from_quat(q[rb, 3:])
+        return base.apply(q[gb, :3] - q[rb, :3], inverse=True), base.inv() * Rotation.from_quat(q[gb, 3:])
 
     (p, r), (p0, r0) = local(body_q), local(ref_q)
-    rel = quat_multiply(quat_conjugate(r0), r)
-    angle = 2.0 * math.acos(min(1.0, abs(float(rel[3]))))
+    angle = float((r0.inv() * r).magnitude())
     return {"x_m": round(float(p[0] - p0[0]), 4), "y_m": round(float(p[1] - p0[1]), 4),
             "z_m": round(float(p[2] - p0[2]), 4), "rotation_rad": round(angle, 4)}
 

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from robotmover.geometry import closest_to_identity, quat_from_matrix, quat_multiply, quat_normalize
 
@@ -704,13 +705,8 @@ def _axis_token(axis: np.ndarray) -> tuple[str, np.ndarray]:
     for token, e in (("X", (1.0, 0.0, 0.0)), ("Y", (0.0, 1.0, 0.0)), ("Z", (0.0, 0.0, 1.0))):
         if np.allclose(a, e, atol=1e-7):
             return token, np.array([0.0, 0.0, 0.0, 1.0])
-    x = np.array([1.0, 0.0, 0.0])
-    c = float(x @ a)
-    if c < -1.0 + 1e-12:
-        return "X", np.array([0.0, 0.0, 1.0, 0.0])  # a = -x: half turn about z
-    v = np.cross(x, a)
-    q = np.array([v[0], v[1], v[2], 1.0 + c])
-    return "X", q / np.linalg.norm(q)
+    # one vector pair: scipy returns the rotation of smallest angle (a = -x: a half turn about z)
+    return "X", Rotation.align_vectors(a[None], [[1.0, 0.0, 0.0]])[0].as_quat()
 
 
 def _principal_frame(tensor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
