@@ -9,7 +9,12 @@ root at the clip's start frame. Since the robot's body is much longer than a per
 arm differs, that pose is retargeted by one radial shift (about the robot's shoulder) that puts
 the grasp point at the arm's comfortable reach, keeping the direction and relative yaw from the
 demonstration. The shift defines the world's alignment (demonstration -> world) used for the
-reference track; position and yaw noise then move the actual object away from it.
+reference track; position and yaw noise then move the actual object away from it. Clips of
+another category's object (the trash cart on chair clips; ``PlaceParams.aim_along_grasp``) were
+re-anchored on this object's grasp when the environment loaded them
+(``robotmover.demos.processing.regrasp_bank``); for them the shift puts the grasp at the reach
+straight ahead along its approach axis instead, since the demonstrator's stance fits the
+demonstrated grasp, not this one.
 
 The arm IK is generated per arm joint count (:func:`arm_ik_kernel`): its matrices are sized
 at compile time from the robot layout, not fixed to Spot's six joints. :class:`Reset` is the
@@ -69,6 +74,8 @@ def sample_episodes(
 @wp.struct
 class PlaceParams:
     grasp_pos: wp.vec3  # grasped material centre, object frame [m]
+    grasp_quat: wp.quat  # gripper frame at the grasp, object frame (its x axis: the approach)
+    aim_along_grasp: wp.array[wp.int32]  # [clip_count] 1: the grasp goes straight ahead along its approach
     shoulder_xy: wp.vec3  # the robot's shoulder in its plane frame (z ignored) [m]
     reach: float  # horizontal shoulder-to-grasp distance after retargeting [m]
     pos_noise: float  # object xy noise, uniform +-[m]
@@ -117,6 +124,17 @@ def place_episodes(
     if dist > 1.0e-6:
         u = rel / dist
     shift = u * (params.reach - dist)
+    if params.aim_along_grasp[clip[world]] != 0:
+        # a clip of another object held by this one's grasp (robotmover.demos.processing.regrasp_bank):
+        # the demonstrator's stance fits the demonstrated grasp, not this one (a person beside a chair
+        # holds its backrest; a forward pinch on a cart's handle is reached from behind it), so the
+        # grasp goes to the reach straight ahead along its approach axis, keeping the object's yaw
+        a = wp.quat_rotate(wp.mul(q_w, params.grasp_quat), wp.vec3(1.0, 0.0, 0.0))
+        a_len = wp.length(wp.vec3(a[0], a[1], 0.0))
+        if a_len > 0.1:
+            target = wp.vec3(params.shoulder_xy[0] + params.reach * a[0] / a_len,
+                             params.shoulder_xy[1] + params.reach * a[1] / a_len, 0.0)
+            shift = wp.vec3(target[0] - grasp_w[0], target[1] - grasp_w[1], 0.0)
     out.align[world] = wp.vec3(d[0] + shift[0], d[1] + shift[1], dyaw)
 
     state = wp.rand_init(seed + 7919, world + mask.shape[0] * rng_counter[world])

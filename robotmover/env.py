@@ -54,6 +54,13 @@ class MoveEnv:
         self.robot_spec = get_robot(cfg.robot)
         self.bank = bank if bank is not None else self._load_bank(cfg)
         self.bank.validate()
+        # clips of another category's object (the cart on chair clips): hold this object where the
+        # demonstrator held that one (a bank of the object's own category comes back unchanged)
+        from robotmover.demos.processing import regrasp_bank, regrasp_clips
+
+        spec = self.object_spec
+        self.regrasped_clips = regrasp_clips(self.bank, spec.name, spec.category)
+        self.bank = regrasp_bank(self.bank, spec.name, spec.category, spec.grasp.pos)
         self.clip_count = len(self.bank.clip_start)
         self.clip_pool_ids = self.bank.split(cfg.clips)
         self.min_frames = max(2, int(round(cfg.reset.min_episode_s / cfg.control_dt)))
@@ -214,6 +221,8 @@ class MoveEnv:
         return p
 
     def _make_resets(self):
+        import warp as wp
+
         from robotmover.kernels.reset import PlaceParams, Reset
 
         rc, g = self.config.reset, self.object_spec.grasp
@@ -221,6 +230,8 @@ class MoveEnv:
         reach = rc.reach if rc.reach is not None else self.robot_spec.reach
         place = PlaceParams()
         place.grasp_pos, place.shoulder_xy, place.reach = self._vec3(g.pos), arm.shoulder, reach
+        place.grasp_quat = wp.quat(*g.quat)
+        place.aim_along_grasp = self._i32(self.regrasped_clips.astype(np.int32))
         place.pos_noise, place.yaw_noise, place.height_noise = rc.pos_noise, rc.yaw_noise, rc.height_noise
         place.stand_height = self.robot_spec.stand_height
         return Reset(self.num_envs, seed=int(self.config.seed), clip_pool=self.clip_pool_ids,

@@ -245,6 +245,54 @@ def test_trash_cart_starts_in_the_grasp_and_rolls_on_its_wheels():
     assert pivot_x(spec) == pytest.approx(0.7) and [w.caster for w in spec.wheels] == [False, False, True, True]
 
 
+def test_trash_cart_episodes_from_chair_clips_start_in_the_grasp():
+    """Clip-driven cart episodes (the chair clips, as the cart trains and plays on them): the reset reaches
+    the handle (IK < 1 cm), the chain runs through the gripper (6 nodes), nothing collides at the first
+    step, and the reference object starts at the cart. Before the fix the cart stood at the chair's pose:
+    its handle 0.66 m behind the demonstrator's hand, behind the robot's shoulder, so the retargeting
+    pulled the cart into the robot (IK error 0.24-0.91 m, 3-node chains, every world ended by a collision
+    at its first step)."""
+    env = MoveEnv(EnvConfig(object="trash_cart", num_envs=4, device="cpu", seed=0))
+    assert env.diagnostics()["ik_residual_max"] < 0.01
+    obs, _, done, _ = env.step(torch.zeros(env.num_envs, env.num_actions))
+    snap = env.snapshot()
+    assert not done.any() and env.diagnostics()["terminations"]["collision"] == 0
+    assert snap["robot_node_count"].tolist() == [6] * 4 and (snap["gripper_force"] > 20.0).all()
+    cart = snap["body_q"][:, env.index.object.body]
+    # only the placement noise (reset.pos_noise 3 cm per axis) apart
+    assert np.linalg.norm(snap["ref_obj_pos"] - cart[:, :3], axis=1).max() < 0.06
+    # the bank: every clip's cart grasp horizontally at the demonstrator's hand, the cart upright on the floor
+    from robotmover.demos.processing import regrasp_bank
+
+    bank = env.bank
+    assert bank.category == "chair" and env.regrasped_clips.all() and bank.regrasped_for == "trash_cart"
+    g = np.array(env.object_spec.grasp.pos)
+    from robotmover.geometry import quat_rotate
+
+    grasp = bank.obj_pos + quat_rotate(bank.obj_quat, g)
+    held = bank.contact > 0.5
+    off = np.linalg.norm((grasp - bank.hand_pos)[:, :2], axis=1)
+    for c in range(bank.num_clips):  # the hand's mean over the held frames; a tipped chair moves it a few cm
+        sl = bank.clip_slice(c)
+        assert np.linalg.norm((grasp - bank.hand_pos)[sl][held[sl], :2].mean(axis=0)) < 0.02
+    assert off[held].max() < 0.1 and np.abs(bank.obj_pos[:, 2]).max() == 0.0
+    assert regrasp_bank(bank, "trash_cart", "cart", g) is bank  # once only
+    env.close()
+
+
+def test_own_category_clips_are_not_regrasped():
+    """The chair on chair clips (and the cart on its own command clips) keep the demonstrated object track."""
+    from robotmover.demos import default_reference_bank
+    from robotmover.demos.processing import regrasp_bank, regrasp_clips
+    from robotmover.commands import command_bank
+
+    chair = default_reference_bank("chair", seed=0)
+    assert regrasp_bank(chair, "chair", "chair", (0.0, 0.0, 0.0)) is chair
+    assert regrasp_bank(chair, "thin_chair", "chair", (0.0, 0.0, 0.0)) is chair
+    own = command_bank("trash_cart", 1.0)
+    assert not regrasp_clips(own, "trash_cart", "cart").any()
+
+
 def test_cookbook_turns_pivot_about_the_fixed_axle_and_routes_parse():
     left = COOKBOOK["left"]
     (seg,) = left.segments(0.7)

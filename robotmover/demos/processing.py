@@ -31,7 +31,9 @@ from robotmover.geometry import (
     chain_dirs_from_nodes,
     object_plane_frame,
     quat_continuous,
+    quat_from_yaw,
     quat_slerp,
+    rotate_z,
     to_object_plane,
     wrap_angle,
 )
@@ -55,6 +57,8 @@ __all__ = [
     "contact_fractions",
     "dominant_arm",
     "process_demo",
+    "regrasp_bank",
+    "regrasp_clips",
     "resample_demo",
 ]
 
@@ -377,6 +381,9 @@ class ReferenceBank:
     """Left and right chain directions, object-plane frame, [F, 2, 5, 3]."""
     arm_contact: np.ndarray
     """Left and right hand contact, 0/1, [F, 2]."""
+    regrasped_for: str | None = None
+    """The object :func:`regrasp_bank` re-anchored the other-object clips on (None: as demonstrated);
+    not stored in files (a bank is re-anchored when an environment loads it)."""
 
     @property
     def num_clips(self) -> int:
@@ -558,3 +565,62 @@ def build_reference_bank(demos, *, two_arm: str = "aggregate", dt: float = CONTR
     )
     bank.validate()
     return bank
+
+
+def regrasp_clips(bank: ReferenceBank, object_name: str, category: str) -> np.ndarray:
+    """The clips :func:`regrasp_bank` re-anchors for an object: those of another object when the
+    object's ``category`` is not the bank's (the trash cart on chair clips), bool [C]."""
+    if category == bank.category:
+        return np.zeros(bank.num_clips, dtype=bool)
+    return np.array([n != object_name for n in bank.clip_object_names], dtype=bool)
+
+
+def regrasp_bank(bank: ReferenceBank, object_name: str, category: str, grasp_pos) -> ReferenceBank:
+    """The bank with the clips of another category's object re-anchored on ``object_name``'s grasp.
+
+    A clip's object track belongs to the object that was demonstrated: put another object (the
+    trash cart on chair clips) at that pose and its own grasp is not where the demonstrator's hand
+    was (the cart's handle lands 0.66 m behind and 0.40 m above the chair's backrest top). Here
+    each such clip (:func:`regrasp_clips`) is made a clip of ``object_name`` held where the
+    demonstrator held: its root moves, rigidly with the demonstrated object's heading, so that its
+    grasp ``grasp_pos`` (object frame [m]) is horizontally at the demonstrator's hand (the hand's
+    mean position in the object-plane frame over the clip's contact frames), on the floor and
+    upright (heading kept). The velocity references, the chains' first node (the object root)
+    and their directions follow; the human, the hand and ``clip_object_names`` (what was
+    demonstrated) stay. A bank of the object's own category comes back unchanged, and so does one
+    already re-anchored for ``object_name``.
+    """
+    clips = np.flatnonzero(regrasp_clips(bank, object_name, category))
+    if len(clips) == 0 or bank.regrasped_for == object_name:
+        return bank
+    if bank.regrasped_for is not None:
+        raise ValueError(f"reference bank: already re-anchored for {bank.regrasped_for!r}, not for {object_name!r}")
+    g = np.asarray(grasp_pos, dtype=np.float64)
+    out = {f: np.array(getattr(bank, f), dtype=np.float64) for f in
+           ("obj_pos", "obj_quat", "obj_lin_vel", "obj_ang_vel", "target_vel", "chain_nodes", "chain_dirs",
+            "arm_chain_nodes", "arm_chain_dirs")}
+    for c in clips:
+        sl = bank.clip_slice(int(c))
+        pos, heading = out["obj_pos"][sl], bank.obj_heading[sl].astype(np.float64)
+        hand = to_object_plane(bank.hand_pos[sl].astype(np.float64) - pos, heading)
+        held = bank.contact[sl] > 0.5
+        anchor = hand[held].mean(axis=0) if held.any() else hand.mean(axis=0)
+        r = np.array([anchor[0] - g[0], anchor[1] - g[1], 0.0])  # new root from the old, object-plane frame
+        r_w = rotate_z(np.broadcast_to(r, pos.shape), heading)
+        new_pos = pos + r_w
+        new_pos[:, 2] = 0.0
+        w = out["obj_ang_vel"][sl, 2]
+        lin = out["obj_lin_vel"][sl]
+        out["obj_lin_vel"][sl] = np.stack([lin[:, 0] - w * r_w[:, 1], lin[:, 1] + w * r_w[:, 0], 0.0 * w], axis=-1)
+        out["obj_ang_vel"][sl] = np.stack([0.0 * w, 0.0 * w, w], axis=-1)
+        tv = out["target_vel"][sl]
+        out["target_vel"][sl] = np.stack([tv[:, 0] - tv[:, 2] * r[1], tv[:, 1] + tv[:, 2] * r[0], tv[:, 2]], axis=-1)
+        out["obj_pos"][sl] = new_pos
+        out["obj_quat"][sl] = quat_from_yaw(heading)
+        out["chain_nodes"][sl, 0] = new_pos
+        out["chain_dirs"][sl] = chain_dirs_from_nodes(out["chain_nodes"][sl], heading)
+        out["arm_chain_nodes"][sl, :, 0] = new_pos[:, None]
+        out["arm_chain_dirs"][sl] = chain_dirs_from_nodes(out["arm_chain_nodes"][sl], heading[:, None])
+    new = dataclasses.replace(bank, regrasped_for=object_name, **{f: _f32(a) for f, a in out.items()})
+    new.validate()
+    return new
