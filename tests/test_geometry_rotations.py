@@ -202,3 +202,18 @@ def test_read_only_and_broadcast_inputs_are_accepted(rng):
     np.testing.assert_allclose(quat_slerp(q[1:], np.broadcast_to(q[0], (4, 4)), 0.5), ref_slerp(q[1:], q[:1], 0.5),
                                atol=1e-11)
     np.testing.assert_allclose(quat_to_matrix(q), m, atol=ATOL)
+
+
+def test_side_view_hull_of_the_demo_plot():
+    """plotting._hull_xz (Qhull): the x-z hull of a box's corners is its rectangle, counter-clockwise;
+    collinear points give the segment's two ends."""
+    from robotmover.demos.plotting import _hull_xz
+
+    corners = np.array([[x, y, z] for x in (-1.0, 2.0) for y in (0.0, 1.0) for z in (0.0, 0.5)])
+    inner = np.array([[0.5, 0.3, 0.25], [1.0, 0.0, 0.1]])
+    x, z = _hull_xz(np.concatenate([corners, inner]))
+    assert sorted(zip(x.tolist(), z.tolist())) == [(-1.0, 0.0), (-1.0, 0.5), (2.0, 0.0), (2.0, 0.5)]
+    area = 0.5 * np.sum(x * np.roll(z, -1) - np.roll(x, -1) * z)
+    assert area == pytest.approx(1.5)  # positive: counter-clockwise
+    x, z = _hull_xz(np.array([[0.0, 0, 0.0], [1.0, 0, 1.0], [2.0, 0, 2.0]]))
+    assert list(zip(x.tolist(), z.tolist())) == [(0.0, 0.0), (2.0, 2.0)]

@@ -140,23 +140,14 @@ def plot_bank(bank: ReferenceBank, out, *, clips: int = 6, side_clip: int = 0, s
 
 
 def _hull_xz(pts: np.ndarray):
-    """Convex hull (x, z) of points [N, 3] as two coordinate arrays (monotone chain; N is tiny)."""
+    """Convex hull (x, z) of points [N, 3] as two coordinate arrays, counter-clockwise (Qhull)."""
+    from scipy.spatial import ConvexHull, QhullError
+
     p = np.unique(np.round(pts[:, [0, 2]], 9), axis=0)
     if len(p) < 3:
         return p[:, 0], p[:, 1]
-    p = p[np.lexsort((p[:, 1], p[:, 0]))]
-
-    def cross(o, a, b):
-        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-
-    lower, upper = [], []
-    for q in p:
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], q) <= 0:
-            lower.pop()
-        lower.append(q)
-    for q in p[::-1]:
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], q) <= 0:
-            upper.pop()
-        upper.append(q)
-    hull = np.array(lower[:-1] + upper[:-1])
+    try:
+        hull = p[ConvexHull(p).vertices]
+    except QhullError:  # all on one line: its two ends (np.unique sorted them)
+        hull = p[[0, -1]]
     return hull[:, 0], hull[:, 1]
