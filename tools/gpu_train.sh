@@ -41,18 +41,26 @@ for spec in "${specs[@]}"; do
   pids+=($!)
 done
 for p in "${pids[@]}"; do wait "$p"; done
-for d in runs/gpu/*/; do
-  name=$(basename "$d")
-  [[ -f runs/gpu/$name.train.log ]] && mv "runs/gpu/$name.train.log" "$d/train.log"
+evaluate() {  # one run's evaluations; the runs are scored side by side (they share the card)
+  local d=$1
   if [[ ${EVAL:-1} == 1 ]]; then  # EVAL=0: pack only (a run that goes on in the next call)
-  python3 -m robotmover.cli eval --checkpoint "$d" --clips 10 --seeds 5 --out "$d" >"$d/eval.log" 2>&1
+    python3 -m robotmover.cli eval --checkpoint "$d" --clips 10 --seeds 5 --out "$d" >"$d/eval.log" 2>&1
   fi
   if [[ ${EVAL:-1} == 1 && ${BEST_EVAL:-1} == 1 && -f $d/checkpoints/best.pt ]]; then  # the policy the quick held-out evaluations liked best
     python3 tools/slim_checkpoint.py "$d/checkpoints/best.pt" "$d/checkpoints/best.pt" >/dev/null 2>&1
     python3 -m robotmover.cli eval --checkpoint "$d/checkpoints/best.pt" --clips 10 --seeds 5 --out "$d/best" \
       >"$d/best-eval.log" 2>&1
   fi
-  tar -czf "$OUT/$name.tgz" --exclude='model_*.pt' "$d"
+}
+pids=()
+for d in runs/gpu/*/; do
+  name=$(basename "$d")
+  [[ -f runs/gpu/$name.train.log ]] && mv "runs/gpu/$name.train.log" "$d/train.log"
+  evaluate "$d" & pids+=($!)
+done
+for p in "${pids[@]}"; do wait "$p"; done
+for d in runs/gpu/*/; do
+  tar -czf "$OUT/$(basename "$d").tgz" --exclude='model_*.pt' "$d"
 done
 grep -h "overflow\|Overflow" runs/gpu/*/train.log | sort | uniq -c | head -5
 printf '%-34s %9s %8s %8s\n' run iters score std
