@@ -183,10 +183,11 @@ def check_graph(mode, worlds, args):
     import numpy as np
     import torch
 
-    from robotmover.config import EnvConfig
+    from robotmover.config import EnvConfig, override
     from robotmover.env import MoveEnv
 
-    envs = [MoveEnv(EnvConfig(num_envs=worlds, device=args.device, mode=mode, cuda_graph=g))
+    envs = [MoveEnv(override(EnvConfig(num_envs=worlds, device=args.device, mode=mode, object=args.object,
+                                       cuda_graph=g), args.set))
             for g in (True, False, False)]
     gen = torch.Generator(device="cpu").manual_seed(1)
     per_step, eager_per_step = [], []
