@@ -308,6 +308,33 @@ class ResetPose:
     default_q: wp.array[float]  # [coord_count] the model's default coordinates (wheels etc.)
 
 
+@wp.func
+def write_motor_pose(
+    pose: ResetPose,
+    world: int,
+    c0: int,  # the world's (or robot's) first coordinate
+    q_arm: wp.array2d[float],
+    joint_q: wp.array[float],
+    joint_target_q: wp.array[float],
+    nominal: wp.array2d[float],
+):
+    """One robot's motors at reset: legs home, the arm at its grasp angles, the finger touching the
+    material with its servo target a squeeze beyond; the zero-action targets alike."""
+    for m in range(pose.motor_coord.shape[0]):
+        nominal[world, m] = pose.home[m]
+        joint_target_q[c0 + pose.motor_coord[m]] = pose.home[m]
+        joint_q[c0 + pose.motor_coord[m]] = pose.home[m]
+    for i in range(pose.arm_motor.shape[0]):
+        m = pose.arm_motor[i]
+        nominal[world, m] = q_arm[world, i]
+        joint_target_q[c0 + pose.motor_coord[m]] = q_arm[world, i]
+        joint_q[c0 + pose.motor_coord[m]] = q_arm[world, i]
+    g = c0 + pose.motor_coord[pose.gripper_motor]
+    joint_q[g] = pose.finger_contact
+    nominal[world, pose.gripper_motor] = pose.finger_target
+    joint_target_q[g] = pose.finger_target
+
+
 @wp.kernel(enable_backward=False)
 def write_reset_state(
     mask: wp.array[wp.bool],
@@ -337,19 +364,7 @@ def write_reset_state(
     for i in range(3):
         joint_q[root + 3 + i] = 0.0
     joint_q[root + 6] = 1.0
-    for m in range(pose.motor_coord.shape[0]):
-        nominal[world, m] = pose.home[m]
-        joint_target_q[c0 + pose.motor_coord[m]] = pose.home[m]
-        joint_q[c0 + pose.motor_coord[m]] = pose.home[m]
-    for i in range(pose.arm_motor.shape[0]):
-        m = pose.arm_motor[i]
-        nominal[world, m] = q_arm[world, i]
-        joint_target_q[c0 + pose.motor_coord[m]] = q_arm[world, i]
-        joint_q[c0 + pose.motor_coord[m]] = q_arm[world, i]
-    g = c0 + pose.motor_coord[pose.gripper_motor]
-    joint_q[g] = pose.finger_contact
-    nominal[world, pose.gripper_motor] = pose.finger_target
-    joint_target_q[g] = pose.finger_target
+    write_motor_pose(pose, world, c0, q_arm, joint_q, joint_target_q, nominal)
     p = place.object_pos[world]
     q = place.object_quat[world]
     for i in range(3):
@@ -501,19 +516,7 @@ def write_robot_state(
     joint_q[root + 2] = base_height[world]
     for i in range(4):
         joint_q[root + 3 + i] = q[i]
-    for m in range(pose.motor_coord.shape[0]):
-        nominal[world, m] = pose.home[m]
-        joint_target_q[c0 + pose.motor_coord[m]] = pose.home[m]
-        joint_q[c0 + pose.motor_coord[m]] = pose.home[m]
-    for i in range(pose.arm_motor.shape[0]):
-        m = pose.arm_motor[i]
-        nominal[world, m] = q_arm[world, i]
-        joint_target_q[c0 + pose.motor_coord[m]] = q_arm[world, i]
-        joint_q[c0 + pose.motor_coord[m]] = q_arm[world, i]
-    gc = c0 + pose.motor_coord[pose.gripper_motor]
-    joint_q[gc] = pose.finger_contact
-    nominal[world, pose.gripper_motor] = pose.finger_target
-    joint_target_q[gc] = pose.finger_target
+    write_motor_pose(pose, world, c0, q_arm, joint_q, joint_target_q, nominal)
 
 
 def nominal_grasp(arm: ArmChain, ik: IkParams, *, first_guess, base_height: float, object_pos, starts: int = 64,
