@@ -37,3 +37,27 @@ def test_kernel_benchmark_checks_torch_against_warp(tmp_path):
     row = json.loads(out.read_text())["rows"][0]
     assert row["warp_ms"] > 0 and row["torch_ms"] > 0
     assert max(row["max_rel_error"].values()) < 2e-3
+
+
+def test_action_probe_counts_actions_at_the_bound_before_the_env_clips_them():
+    """tools/action_probe.py: a column driven at 2x the bound reads at_bound 1 and mean |a| 2 (the
+    policy's own output, not the clipped one); a column at half the bound, 0; the others zero."""
+    import torch
+
+    probe = _load("action_probe").probe
+
+    def pushy(env):
+        def policy(obs):
+            a = torch.zeros(env.num_envs, env.num_actions, device=env.torch_device)
+            a[:, 0] = 2.0 * env.config.action.clip  # base forward, far past the bound
+            a[:, 1] = -0.5 * env.config.action.clip  # sideways, inside it
+            return a
+        return policy
+
+    r = probe(agent=pushy, clips=2, seeds=1, steps=5)
+    cols = {c["column"]: c for c in r["columns"]}
+    assert r["steps_counted"] > 0 and len(cols) == 13 and r["agent"] == "pushy"
+    assert cols["base_vx"]["at_bound"] == 1.0 and abs(cols["base_vx"]["mean_abs"] - 2.0) < 1e-6
+    assert cols["base_vy"]["at_bound"] == 0.0 and abs(cols["base_vy"]["mean_abs"] - 0.5) < 1e-6
+    assert all(cols[f"arm{j}"]["mean_abs"] == 0.0 for j in range(6))
+    assert cols["base_vx"]["scale"] == 1.0 and cols["gripper"]["scale"] == 0.0325
