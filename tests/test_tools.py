@@ -61,3 +61,18 @@ def test_action_probe_counts_actions_at_the_bound_before_the_env_clips_them():
     assert cols["base_vy"]["at_bound"] == 0.0 and abs(cols["base_vy"]["mean_abs"] - 0.5) < 1e-6
     assert all(cols[f"arm{j}"]["mean_abs"] == 0.0 for j in range(6))
     assert cols["base_vx"]["scale"] == 1.0 and cols["gripper"]["scale"] == 0.0325
+
+
+def test_reward_probe_reweights_the_terms_as_the_env_pays_them(tmp_path):
+    """tools/reward_probe.py --checkpoint: each method's reward is rebuilt from the per-step terms and
+    RewardConfig.term_weights; for the method the policy was trained with it must equal what the env's
+    step returned on the same steps, at every base scale."""
+    from train_helpers import write_checkpoint
+
+    ckpt = write_checkpoint(tmp_path / "policy.pt")
+    r = _load("reward_probe").scale_probe(ckpt, (1.0, 3.0), clips=2, methods=("robotmover", "rl"))
+    assert r["trained_method"] == "robotmover" and set(r["scales"]) == {"1.0", "3.0"}
+    for s in r["scales"].values():
+        assert s["steps"] > 0 and sum(s["ended_by"].values()) <= 2
+        assert abs(s["reward"]["robotmover"] - s["env_reward"]) < 1e-5 * max(1.0, abs(s["env_reward"]))
+        assert s["reward"]["rl"] != s["reward"]["robotmover"]

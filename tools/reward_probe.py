@@ -4,6 +4,7 @@
     python tools/reward_probe.py                                   # chair, held-out clips, CPU
     python tools/reward_probe.py --object table --agents scripted,zero --steps 200
     python tools/reward_probe.py --set reward.chain_weights=0.6,0.4,0.3,0.2,0.1 --json out.json
+    python tools/reward_probe.py --checkpoint RUN/policy.pt --base-scales 1,1.25,1.5   # a policy, base sped up
 
 Plays the full-knowledge scripted tracker and the zero agent (``robotmover.agents``) on the held-out
 clips and prints, per agent, the mean per-step terms: ``track`` = exp(-err_obj) (RL's reward),
@@ -11,6 +12,12 @@ clips and prints, per agent, the mean per-step terms: ``track`` = exp(-err_obj) 
 ``sum_i alpha_i ||q_h,i - q_r,i||`` split by segment (object side first). A chain part that is the
 same for every controller is a constant factor exp(-chain) on RobotMover's reward: it does not move
 the optimum, but it shrinks the task reward against the regularizers (docs/results.md section 2).
+
+With ``--checkpoint`` it plays a trained SD policy instead, once per ``--base-scales`` factor that
+multiplies the policy's base-velocity actions (its arm and gripper actions unchanged), and prints
+each method's per-step reward on the same steps (RobotMover's, RL's: their weights from
+``RewardConfig.term_weights``) beside the tracking term: whether driving faster than the policy
+does would raise the reward it was trained on, or only the score.
 """
 
 from __future__ import annotations
@@ -62,6 +69,68 @@ def probe(obj: str = "chair", agents=("scripted", "zero"), *, worlds: int = 6, s
     return out
 
 
+def scale_probe(checkpoint, scales=(1.0, 1.25, 1.5), *, clips: int = 10, device: str = "cpu",
+                seed: int = 1000, methods=("robotmover", "rl")) -> dict:
+    """Play ``checkpoint``'s SD policy on the ``clips`` first held-out clips with its base actions x
+    each of ``scales``; per scale the mean per-step reward terms over each world's first episode, each
+    method's weighted reward on those steps, and how the episodes ended."""
+    import dataclasses
+
+    import numpy as np
+    import torch
+
+    from robotmover.env import MoveEnv
+    from robotmover.kernels.episode import REASON_BITS
+    from robotmover.kernels.reward import TERMS
+    from robotmover.train.checkpoint import actor_from_checkpoint, env_config_of, load_checkpoint
+    from robotmover.train.evaluate import eval_clips
+
+    data = load_checkpoint(checkpoint)
+    cfg = env_config_of(data, num_envs=clips, seed=seed, device=device)
+    if cfg.mode != "sd":
+        raise ValueError(f"--base-scales scales the SD base columns; this policy was trained in {cfg.mode!r}")
+    weights = {m: dataclasses.replace(cfg.reward, method=m, method_weight=1.0).term_weights() for m in methods}
+    env = MoveEnv(cfg)
+    out = {"checkpoint": str(checkpoint), "trained_method": cfg.method, "clips": clips, "scales": {}}
+    try:
+        actor = actor_from_checkpoint(data, env.get_observations(), env.num_actions)
+        clip_ids = eval_clips(env.bank, clips)
+        horizon = int(np.minimum(env.bank.clip_length[clip_ids] - 1, env.max_episode_length).max()) + 1
+        for k in scales:
+            env.start_episodes(clip_ids, 0)
+            env.clear_episode_stats()
+            obs = env.get_observations()
+            live = np.ones(clips, dtype=bool)
+            reason = np.zeros(clips, dtype=np.int64)
+            terms, rewards = [], []
+            with torch.inference_mode():
+                for _ in range(horizon):
+                    a = actor(obs).clone()
+                    a[:, :6] *= k  # the base twist columns of the SD action
+                    obs, rew, done, _ = env.step(a)
+                    t = env.rewards.terms.numpy().astype(np.float64)
+                    terms.append(np.where(live[:, None], t, np.nan))
+                    rewards.append(np.where(live, rew.cpu().numpy().astype(np.float64), np.nan))
+                    d = done.cpu().numpy() > 0
+                    new = d & live
+                    reason[new] = env.episode.ep.reason.numpy()[new]
+                    live &= ~d
+                    if not live.any():
+                        break
+            terms = np.asarray(terms)  # [T, W, terms], NaN after a world's first episode
+            mean = {name: float(np.nanmean(terms[..., i])) for i, name in enumerate(TERMS)}
+            out["scales"][str(k)] = {
+                "terms": mean,
+                "reward": {m: float(sum(w[name] * mean[name] for name in TERMS)) for m, w in weights.items()},
+                "env_reward": float(np.nanmean(rewards)),  # what the env paid the trained method, as a check
+                "steps": int(np.sum(~np.isnan(terms[..., 0]))),
+                "ended_by": {n: int(np.sum((reason & b) != 0)) for n, b in REASON_BITS.items()},
+            }
+    finally:
+        env.close()
+    return out
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--object", default="chair")
@@ -71,7 +140,27 @@ def main(argv=None) -> int:
     p.add_argument("--device", default="cpu")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="EnvConfig override")
     p.add_argument("--json", default=None, help="also write the results here")
+    p.add_argument("--checkpoint", default=None, help="play this SD policy instead of the agents")
+    p.add_argument("--base-scales", default="1,1.25,1.5", help="with --checkpoint: factors on its base actions")
+    p.add_argument("--clips", type=int, default=10, help="with --checkpoint: held-out clips (one world each)")
     a = p.parse_args(argv)
+    if a.checkpoint is not None:
+        scales = tuple(float(x) for x in a.base_scales.split(","))
+        if not scales or any(not (x >= 0) for x in scales):
+            p.error("--base-scales takes non-negative factors, e.g. 1,1.25,1.5")
+        res = scale_probe(a.checkpoint, scales, clips=a.clips, device=a.device)
+        print(f"{res['checkpoint']} (trained: {res['trained_method']}), {res['clips']} held-out clips")
+        print(f"{'base x':>6} {'track':>7} {'imitation':>9} {'regularizers':>12} {'RM reward':>10} {'RL reward':>10}  ended")
+        for k, r in res["scales"].items():
+            t = r["terms"]
+            reg = r["reward"]["robotmover"] - t["imitation"]  # the regularizers: the same in every method
+            ends = {n: c for n, c in r["ended_by"].items() if c}
+            print(f"{float(k):6.2f} {t['track']:7.3f} {t['imitation']:9.3f} {reg:12.4f} "
+                  f"{r['reward']['robotmover']:10.4f} {r['reward']['rl']:10.4f}  {ends}")
+        if a.json:
+            with open(a.json, "w") as f:
+                json.dump(res, f, indent=1)
+        return 0
     res = probe(a.object, tuple(a.agents.split(",")), worlds=a.worlds, steps=a.steps, device=a.device, sets=a.set)
     print(f"{'agent':<10} {'track':>7} {'imitation':>9} {'err_obj':>8} {'chain':>7}  chain by segment (object side first)")
     for name, r in res["agents"].items():
