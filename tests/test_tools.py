@@ -19,7 +19,8 @@ def _load(name):
 def test_env_benchmark_runs_and_graph_matches_eager(tmp_path):
     out = tmp_path / "bench.json"
     assert _load("bench").main(["--device", "cpu", "--worlds", "2", "--modes", "sd", "--steps", "2", "--repeats", "1",
-                                "--warmup", "1", "--check-graph", "--train-iterations", "2", "--out", str(out)]) == 0
+                                "--warmup", "1", "--check-graph", "--train-iterations", "2", "--count-host-reads",
+                                "--out", str(out)]) == 0
     res = json.loads(out.read_text())
     row = res["rows"][0]
     assert row["full_steps_per_s"] > 0 and row["bare_steps_per_s"] > 0
@@ -28,6 +29,10 @@ def test_env_benchmark_runs_and_graph_matches_eager(tmp_path):
     assert res["graph_checks"][0]["max_abs_obs_diff"] == 0.0, "on CPU both envs run eagerly: identical"
     t = res["training"][0]
     assert t["train_steps_per_s"] > 0 and 0.0 < t["update_share"] < 1.0
+    reads = res["host_reads"][0]
+    assert reads["env_step"] == 0, f"env.step reads the device on the host: {reads}"  # a GPU sync per step
+    assert all("rsl_rl" in site or "utils/logger.py" in site for site in reads["rollout_sites_per_step"]), reads
+    assert reads["update_log_per_iteration"] > 0  # the counter sees reads (PPO's loss items)
 
 
 def test_kernel_benchmark_checks_torch_against_warp(tmp_path):

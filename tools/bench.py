@@ -176,6 +176,106 @@ def bench_training(mode, worlds, args):
     return row
 
 
+class HostReads:
+    """Counts the calls that read device memory on the host (a synchronization on a GPU), by call site,
+    while active: Warp's ``array.numpy`` / ``list`` and ``synchronize*``, torch's ``Tensor.item``,
+    ``cpu``, ``numpy``, ``tolist``, ``nonzero`` and ``__bool__`` (``if tensor:``). Each is tagged
+    ``rollout`` when it happens inside the PPO rollout's per-step work (the policy's ``act``, the
+    env's ``step``, rsl-rl's ``check_nan``, ``process_env_step`` of the algorithm and the logger),
+    else ``update/log``. On a CPU these calls are cheap, but they are the calls a GPU run makes; a
+    read of a tensor that lives on the host even in a GPU run (torch's optimizer step counters) is
+    counted too, and boolean-mask indexing (also a synchronization) is not seen."""
+
+    ROLLOUT = {("act", "rsl_rl"), ("process_env_step", "rsl_rl"), ("check_nan", "rsl_rl"), ("step", "robotmover")}
+
+    def __init__(self):
+        import collections
+
+        self.sites = collections.Counter()
+        self._saved = []
+
+    def _phase(self, frame) -> str:
+        while frame is not None:
+            name, path = frame.f_code.co_name, frame.f_code.co_filename
+            if any(name == fn and pkg in path for fn, pkg in self.ROLLOUT):
+                return "rollout"
+            frame = frame.f_back
+        return "update/log"
+
+    def _wrap(self, owner, name):
+        import sys
+
+        original = getattr(owner, name)
+        counter = self
+
+        def counted(*a, **k):
+            f = sys._getframe(1)
+            site = f"{name} at {'/'.join(f.f_code.co_filename.split('/')[-2:])}:{f.f_lineno}"
+            counter.sites[(counter._phase(f), site)] += 1
+            return original(*a, **k)
+
+        self._saved.append((owner, name, original))
+        setattr(owner, name, counted)
+
+    def __enter__(self):
+        import torch
+        import warp as wp
+
+        for name in ("numpy", "list"):
+            self._wrap(wp.array, name)
+        for name in ("synchronize", "synchronize_device", "synchronize_stream"):
+            self._wrap(wp, name)
+        for name in ("item", "cpu", "numpy", "tolist", "nonzero", "__bool__"):
+            self._wrap(torch.Tensor, name)
+        return self
+
+    def __exit__(self, *exc):
+        for owner, name, original in reversed(self._saved):
+            setattr(owner, name, original)
+        self._saved.clear()
+
+    def total(self, phase: str | None = None) -> int:
+        return sum(n for (p, _), n in self.sites.items() if phase is None or p == phase)
+
+    def by_site(self, phase: str, per: float = 1.0) -> dict[str, float]:
+        return {site: n / per for (p, site), n in self.sites.most_common() if p == phase}
+
+
+def count_host_reads(mode, worlds, args):
+    """Host reads per env.step (after warm-up) and per PPO iteration (collection and update)."""
+    import tempfile
+
+    import torch
+
+    from robotmover.config import EnvConfig, override
+    from robotmover.env import MoveEnv
+    from robotmover.train.config import PPOConfig
+    from robotmover.train.runner import make_runner
+
+    env = MoveEnv(override(EnvConfig(num_envs=worlds, device=args.device, mode=mode, object=args.object), args.set))
+    actions = torch.zeros(worlds, env.num_actions, device=env.torch_device)
+    for _ in range(args.warmup):
+        env.step(actions)
+    with HostReads() as step_reads:
+        for _ in range(args.steps):
+            env.step(actions)
+    ppo = PPOConfig()
+    with tempfile.TemporaryDirectory() as log_dir:
+        runner = make_runner(env, ppo, log_dir=log_dir, device=str(env.torch_device), sink=lambda *a: None)
+        runner.learn(num_learning_iterations=1)  # warm-up iteration
+        with HostReads() as it_reads:
+            runner.learn(num_learning_iterations=2)  # = iterations below
+        runner.logger.stop_logging_writer()
+    env.close()
+    iterations = 2
+    return {"mode": mode, "worlds": worlds, "steps": args.steps, "steps_per_iteration": ppo.num_steps_per_env,
+            "env_step": step_reads.total() / args.steps,
+            "rollout_per_step": it_reads.total("rollout") / (iterations * ppo.num_steps_per_env),
+            "update_log_per_iteration": it_reads.total("update/log") / iterations,
+            "rollout_sites_per_step": it_reads.by_site("rollout", iterations * ppo.num_steps_per_env),
+            "update_log_sites_per_iteration": it_reads.by_site("update/log", iterations)}
+
+
 def check_graph(mode, worlds, args):
     """Captured and eager envs, same seed and actions: the largest observation difference, beside that of
     two eager envs (the device's own run-to-run spread: float atomics in contact and constraint
@@ -214,6 +314,8 @@ def main(argv=None) -> int:
     p.add_argument("--warmup", type=int, default=3)
     p.add_argument("--no-stages", action="store_true")
     p.add_argument("--check-graph", action="store_true")
+    p.add_argument("--count-host-reads", action="store_true",
+                   help="count host reads (GPU synchronizations) per env step and per PPO iteration")
     p.add_argument("--train-iterations", type=int, default=0,
                    help="also measure PPO training throughput over this many iterations (at the largest size)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="EnvConfig override")
@@ -223,18 +325,21 @@ def main(argv=None) -> int:
 
     args.device = init_warp(args.device)
     card = _card(args.device)
-    rows, checks, training = [], [], []
+    rows, checks, training, reads = [], [], [], []
     sizes = [int(x) for x in args.worlds.split(",")]
     for mode in args.modes.split(","):
         if args.check_graph:
             checks.append(check_graph(mode, min(64, sizes[0]), args))
+        if args.count_host_reads:
+            reads.append(count_host_reads(mode, sizes[0], args))
         for w in sizes:
             rows.append(bench_case(mode, w, args))
             print(json.dumps(rows[-1]), flush=True)
         if args.train_iterations:
             training.append(bench_training(mode, max(sizes), args))
             print(json.dumps(training[-1]), flush=True)
-    result = {"device": args.device, "card": card, "rows": rows, "graph_checks": checks, "training": training}
+    result = {"device": args.device, "card": card, "rows": rows, "graph_checks": checks, "training": training,
+              "host_reads": reads}
     if args.out:
         with open(args.out, "w") as f:
             json.dump(result, f, indent=2)
@@ -256,6 +361,14 @@ def main(argv=None) -> int:
               + ", ".join(f"{d:.1e}" for d in c["max_abs_obs_diff_per_step"]) + f" (captured: {c['graph_captured']})")
         print(f"eager vs eager {c['mode']} {c['worlds']} worlds: per step "
               + ", ".join(f"{d:.1e}" for d in c["eager_vs_eager_per_step"]))
+    for r in reads:
+        print(f"host reads {r['mode']} {r['worlds']} worlds: env.step {r['env_step']:g} per step; PPO rollout "
+              f"{r['rollout_per_step']:g} per step; update and logging {r['update_log_per_iteration']:g} per "
+              f"iteration ({r['steps_per_iteration']} steps)")
+        for site, n in r["rollout_sites_per_step"].items():
+            print(f"  rollout, per step: {n:g} x {site}")
+        for site, n in list(r["update_log_sites_per_iteration"].items())[:8]:
+            print(f"  update/log, per iteration: {n:g} x {site}")
     return 0
 
 
