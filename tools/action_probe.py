@@ -23,13 +23,12 @@ import json
 def probe(checkpoint=None, agent=None, *, clips: int = 10, seeds: int = 1, device: str = "cpu",
           seed: int = 1000, steps: int | None = None) -> dict:
     import numpy as np
-    import torch
 
     from robotmover.agents import make_agent
     from robotmover.config import EnvConfig
     from robotmover.env import MoveEnv
     from robotmover.train.checkpoint import actor_from_checkpoint, env_config_of, load_checkpoint
-    from robotmover.train.evaluate import eval_clips
+    from robotmover.train.evaluate import eval_clips, first_episodes
 
     if (checkpoint is None) == (agent is None):
         raise ValueError("action_probe needs --checkpoint or --agent (one of them)")
@@ -47,26 +46,13 @@ def probe(checkpoint=None, agent=None, *, clips: int = 10, seeds: int = 1, devic
         else:  # an agent's name, or a callable that makes a policy for the env
             policy = agent(env) if callable(agent) else make_agent(agent, env, seed=seed)
         clip_ids = np.tile(eval_clips(env.bank, clips), seeds)
-        env.start_episodes(clip_ids, 0)
-        env.clear_episode_stats()
-        horizon = int(np.minimum(env.bank.clip_length[clip_ids] - 1, env.max_episode_length).max()) + 1
-        if steps is not None:
-            horizon = min(horizon, steps)
         bound = float(cfg.action.clip)
         scale = np.asarray(cfg.action.scale("sd"), dtype=np.float64)
         names = _column_names(env.num_actions)
-        live = np.ones(env.num_envs, dtype=bool)
         acts = []
-        obs = env.get_observations()
-        with torch.inference_mode():
-            for _ in range(horizon):
-                a = policy(obs)
-                raw = a.detach().cpu().numpy().astype(np.float64)
-                acts.append(np.where(live[:, None], raw, np.nan))
-                obs, _, done, _ = env.step(a)
-                live &= done.cpu().numpy() == 0
-                if not live.any():
-                    break
+        for a, _, live in first_episodes(env, policy, clip_ids, steps=steps, desc="actions"):
+            raw = a.detach().cpu().numpy().astype(np.float64)
+            acts.append(np.where(live[:, None], raw, np.nan))
         a = np.asarray(acts)  # [T, W, A], NaN after a world's first episode
         mag = np.abs(a)
         at_bound = np.where(np.isnan(a), np.nan, (mag >= bound * (1 - 1e-6)).astype(np.float64))

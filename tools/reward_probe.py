@@ -77,13 +77,12 @@ def scale_probe(checkpoint, scales=(1.0, 1.25, 1.5), *, clips: int = 10, device:
     import dataclasses
 
     import numpy as np
-    import torch
 
     from robotmover.env import MoveEnv
     from robotmover.kernels.episode import REASON_BITS
     from robotmover.kernels.reward import TERMS
     from robotmover.train.checkpoint import actor_from_checkpoint, env_config_of, load_checkpoint
-    from robotmover.train.evaluate import eval_clips
+    from robotmover.train.evaluate import eval_clips, first_episodes
 
     data = load_checkpoint(checkpoint)
     cfg = env_config_of(data, num_envs=clips, seed=seed, device=device)
@@ -95,28 +94,20 @@ def scale_probe(checkpoint, scales=(1.0, 1.25, 1.5), *, clips: int = 10, device:
     try:
         actor = actor_from_checkpoint(data, env.get_observations(), env.num_actions)
         clip_ids = eval_clips(env.bank, clips)
-        horizon = int(np.minimum(env.bank.clip_length[clip_ids] - 1, env.max_episode_length).max()) + 1
         for k in scales:
-            env.start_episodes(clip_ids, 0)
-            env.clear_episode_stats()
-            obs = env.get_observations()
-            live = np.ones(clips, dtype=bool)
+            def scaled(obs, k=k):
+                a = actor(obs).clone()
+                a[:, :6] *= k  # the base twist columns of the SD action
+                return a
+
             reason = np.zeros(clips, dtype=np.int64)
             terms, rewards = [], []
-            with torch.inference_mode():
-                for _ in range(horizon):
-                    a = actor(obs).clone()
-                    a[:, :6] *= k  # the base twist columns of the SD action
-                    obs, rew, done, _ = env.step(a)
-                    t = env.rewards.terms.numpy().astype(np.float64)
-                    terms.append(np.where(live[:, None], t, np.nan))
-                    rewards.append(np.where(live, rew.cpu().numpy().astype(np.float64), np.nan))
-                    d = done.cpu().numpy() > 0
-                    new = d & live
-                    reason[new] = env.episode.ep.reason.numpy()[new]
-                    live &= ~d
-                    if not live.any():
-                        break
+            for _, d, live in first_episodes(env, scaled, clip_ids, desc=f"base x{k:g}"):
+                t = env.rewards.terms.numpy().astype(np.float64)
+                terms.append(np.where(live[:, None], t, np.nan))
+                rewards.append(np.where(live, env.rewards.reward.numpy().astype(np.float64), np.nan))
+                new = d & live
+                reason[new] = env.episode.ep.reason.numpy()[new]
             terms = np.asarray(terms)  # [T, W, terms], NaN after a world's first episode
             mean = {name: float(np.nanmean(terms[..., i])) for i, name in enumerate(TERMS)}
             out["scales"][str(k)] = {

@@ -17,7 +17,7 @@ from robotmover.kernels.episode import REASON_BITS
 
 from .checkpoint import actor_from_checkpoint, env_config_of, load_checkpoint
 
-__all__ = ["evaluate", "load_policy", "write_rollout"]
+__all__ = ["evaluate", "first_episodes", "load_policy", "run_episodes", "write_rollout"]
 
 
 def load_policy(checkpoint, env):
@@ -35,47 +35,64 @@ def eval_clips(bank, clips: int, seed: int = 0, split: str = "eval") -> np.ndarr
     return np.resize(order, clips)
 
 
-def run_episodes(env, policy, clip: np.ndarray) -> dict:
+def first_episodes(env, policy, clip: np.ndarray, *, steps: int | None = None, desc: str | None = None):
     """Start one episode per world on ``clip`` (frame 0) and play ``policy`` until every world's
-    *first* episode has ended; return each world's own first-episode statistics.
+    *first* episode has ended (or for at most ``steps`` control steps); yield, after each step,
+    ``(action, done, live)``: the policy's action (before the env clips it), the env's done flags
+    (numpy bool) and ``live``, the worlds whose first episode was still running during this step
+    (numpy bool; a world whose episode ends early is reset by the env and starts another, random
+    episode, which ``live`` excludes). The env's buffers hold the state after the step.
 
-    A world whose episode ends early is reset by the env and starts another (random) episode; its
-    later episodes are ignored: the statistics are recorded at the step its first episode ends.
-    Returns numpy arrays over worlds: ``score`` (the paper's tracking score over the clip's full
-    horizon), ``score_alive`` (mean per-step score while it lasted), ``steps``, ``horizon`` and
-    ``reason`` (REASON_BITS), plus ``max_tilt`` [rad] of the object during the episode.
+    Raises:
+        RuntimeError: with ``steps`` None, a world's first episode outlasted its clip (cannot happen:
+            every episode times out at its clip's end).
     """
     import torch
 
     from robotmover.progress import progress
 
-    W = env.num_envs
     env.start_episodes(clip, 0)
     env.clear_episode_stats()
-    horizon = np.minimum(env.bank.clip_length[clip] - 1, env.max_episode_length).astype(np.int64)
-    out = {k: np.full(W, np.nan) for k in ("score", "score_alive", "steps", "horizon", "max_tilt")}
-    out["reason"] = np.zeros(W, dtype=np.int64)
-    finished = np.zeros(W, dtype=bool)
-    max_tilt = np.zeros(W)
+    horizon = int(np.minimum(env.bank.clip_length[clip] - 1, env.max_episode_length).max()) + 1
+    if steps is not None:
+        horizon = min(horizon, steps)
+    live = np.ones(env.num_envs, dtype=bool)
     obs = env.get_observations()
     with torch.inference_mode():
-        for _ in progress(range(int(horizon.max()) + 1), desc=f"eval {W} episodes", unit="step"):
-            obs, _, done, _ = env.step(policy(obs))
+        for _ in progress(range(horizon), desc=desc or f"eval {env.num_envs} episodes", unit="step"):
+            action = policy(obs)
+            obs, _, done, _ = env.step(action)
             d = done.cpu().numpy() > 0
-            new = d & ~finished
-            if new.any():
-                last = env.episode.stats
-                for key, arr in (("score", last.track), ("score_alive", last.track_alive),
-                                 ("steps", last.length), ("horizon", last.horizon)):
-                    out[key][new] = arr.numpy()[new]
-                out["reason"][new] = env.episode.ep.reason.numpy()[new]
-            live = ~finished & ~d
-            max_tilt[live] = np.maximum(max_tilt[live], env.object_tilt()[live])
-            finished |= d
-            if finished.all():
-                break
-    if not finished.all():  # cannot happen: every episode times out at its clip's end
-        raise RuntimeError(f"{int((~finished).sum())} evaluation episodes did not end within their clips")
+            yield action, d, live.copy()
+            live &= ~d
+            if not live.any():
+                return
+    if steps is None:
+        raise RuntimeError(f"{int(live.sum())} evaluation episodes did not end within their clips")
+
+
+def run_episodes(env, policy, clip: np.ndarray) -> dict:
+    """Play each world's first episode on ``clip`` (:func:`first_episodes`) and return each world's
+    own first-episode statistics, recorded at the step it ends.
+
+    Returns numpy arrays over worlds: ``score`` (the paper's tracking score over the clip's full
+    horizon), ``score_alive`` (mean per-step score while it lasted), ``steps``, ``horizon`` and
+    ``reason`` (REASON_BITS), plus ``max_tilt`` [rad] of the object during the episode.
+    """
+    W = env.num_envs
+    out = {k: np.full(W, np.nan) for k in ("score", "score_alive", "steps", "horizon", "max_tilt")}
+    out["reason"] = np.zeros(W, dtype=np.int64)
+    max_tilt = np.zeros(W)
+    for _, d, live in first_episodes(env, policy, clip):
+        new = d & live
+        if new.any():
+            last = env.episode.stats
+            for key, arr in (("score", last.track), ("score_alive", last.track_alive),
+                             ("steps", last.length), ("horizon", last.horizon)):
+                out[key][new] = arr.numpy()[new]
+            out["reason"][new] = env.episode.ep.reason.numpy()[new]
+        going = live & ~d
+        max_tilt[going] = np.maximum(max_tilt[going], env.object_tilt()[going])
     out["max_tilt"] = max_tilt
     return out
 
