@@ -24,10 +24,9 @@ def probe(checkpoint=None, agent=None, *, clips: int = 10, seeds: int = 1, devic
           seed: int = 1000, steps: int | None = None) -> dict:
     import numpy as np
 
-    from robotmover.agents import make_agent
     from robotmover.config import EnvConfig
     from robotmover.env import MoveEnv
-    from robotmover.train.checkpoint import actor_from_checkpoint, env_config_of, load_checkpoint
+    from robotmover.train.checkpoint import env_config_of, load_checkpoint, policy_for
     from robotmover.train.evaluate import eval_clips, first_episodes
 
     if (checkpoint is None) == (agent is None):
@@ -39,12 +38,10 @@ def probe(checkpoint=None, agent=None, *, clips: int = 10, seeds: int = 1, devic
         raise ValueError(f"action_probe reads the SD action layout; this policy was trained in {cfg.mode!r}")
     env = MoveEnv(cfg)
     try:
-        if getattr(env, "robot_count", 1) != 1:
+        if env.robot_count != 1:
             raise ValueError("action_probe reads one robot's SD action; these worlds hold two (chain=per_robot)")
-        if data is not None:
-            policy = actor_from_checkpoint(data, env.get_observations(), env.num_actions)
-        else:  # an agent's name, or a callable that makes a policy for the env
-            policy = agent(env) if callable(agent) else make_agent(agent, env, seed=seed)
+        # a checkpoint's actor, an agent's name, or a callable that makes a policy for the env
+        policy = agent(env) if callable(agent) else policy_for(env, data, agent, seed=seed)
         clip_ids = np.tile(eval_clips(env.bank, clips), seeds)
         bound = float(cfg.action.clip)
         scale = np.asarray(cfg.action.scale("sd"), dtype=np.float64)

@@ -81,7 +81,7 @@ def scale_probe(checkpoint, scales=(1.0, 1.25, 1.5), *, clips: int = 10, device:
     from robotmover.env import MoveEnv
     from robotmover.kernels.episode import REASON_BITS
     from robotmover.kernels.reward import TERMS
-    from robotmover.train.checkpoint import actor_from_checkpoint, env_config_of, load_checkpoint
+    from robotmover.train.checkpoint import env_config_of, load_checkpoint, policy_for
     from robotmover.train.evaluate import eval_clips, first_episodes
 
     data = load_checkpoint(checkpoint)
@@ -92,7 +92,7 @@ def scale_probe(checkpoint, scales=(1.0, 1.25, 1.5), *, clips: int = 10, device:
     env = MoveEnv(cfg)
     out = {"checkpoint": str(checkpoint), "trained_method": cfg.method, "clips": clips, "scales": {}}
     try:
-        actor = actor_from_checkpoint(data, env.get_observations(), env.num_actions)
+        actor = policy_for(env, data)
         clip_ids = eval_clips(env.bank, clips)
         for k in scales:
             def scaled(obs, k=k):

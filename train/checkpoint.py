@@ -53,6 +53,7 @@ __all__ = [
     "RunInUseError",
     "SAFE_GLOBALS",
     "actor_from_checkpoint",
+    "policy_for",
     "claim_run_dir",
     "config_from_json",
     "default_run_dir",
@@ -506,3 +507,15 @@ def actor_from_checkpoint(checkpoint: dict, obs, num_actions: int):
         raise CheckpointError(f"{checkpoint.get('path', 'checkpoint')}: its actor does not fit this policy layout: "
                               f"{_first_line(e)}") from None
     return actor.to(obs.device).eval()
+
+
+def policy_for(env, checkpoint: dict | None = None, agent: str | None = None, *, seed: int = 0):
+    """The controller that drives ``env``: the deterministic actor of a loaded ``checkpoint``
+    (:func:`actor_from_checkpoint`), or the scripted agent named ``agent`` (``robotmover.agents``)."""
+    if (checkpoint is None) == (agent is None):
+        raise ValueError("policy_for needs a checkpoint or an agent (one of them)")
+    if checkpoint is not None:
+        return actor_from_checkpoint(checkpoint, env.get_observations(), env.num_actions)
+    from robotmover.agents import make_agent
+
+    return make_agent(agent, env, seed=seed)

@@ -15,7 +15,7 @@ import numpy as np
 
 from robotmover.kernels.episode import REASON_BITS
 
-from .checkpoint import actor_from_checkpoint, env_config_of, load_checkpoint
+from .checkpoint import actor_from_checkpoint, env_config_of, load_checkpoint, policy_for
 
 __all__ = ["evaluate", "first_episodes", "load_policy", "run_episodes", "write_rollout"]
 
@@ -135,7 +135,6 @@ def evaluate(checkpoint=None, *, agent: str | None = None, env_config=None, clip
     """
     import dataclasses
 
-    from robotmover.agents import make_agent
     from robotmover.config import EnvConfig
     from robotmover.env import MoveEnv
 
@@ -151,12 +150,9 @@ def evaluate(checkpoint=None, *, agent: str | None = None, env_config=None, clip
         dataclasses.replace(env_config or EnvConfig(), **changes)
     env = MoveEnv(cfg)
     try:
-        if data is not None:
-            policy = actor_from_checkpoint(data, env.get_observations(), env.num_actions)
-            header = {"checkpoint": str(checkpoint), "iteration": int(data["iteration"])}
-        else:
-            policy = make_agent(agent, env, seed=seed)
-            header = {"agent": agent}
+        policy = policy_for(env, data, agent, seed=seed)
+        header = {"checkpoint": str(checkpoint), "iteration": int(data["iteration"])} if data is not None \
+            else {"agent": agent}
         clip = np.tile(eval_clips(env.bank, clips, split=split), seeds)
         stats = run_episodes(env, policy, clip)
         return summarize(stats, env, clip, clips=clips, seeds=seeds, **header, object=cfg.object, mode=cfg.mode,

@@ -280,13 +280,9 @@ class Bench:
         return self._envs[key]
 
     def _policy(self, env):
-        if self.data is not None:
-            from .checkpoint import actor_from_checkpoint
+        from .checkpoint import policy_for
 
-            return actor_from_checkpoint(self.data, env.get_observations(), env.num_actions)
-        from robotmover.agents import make_agent
-
-        return make_agent(self.agent, env, seed=self.base.seed)
+        return policy_for(env, self.data, self.agent, seed=self.base.seed)
 
     @property
     def device(self) -> str:

@@ -98,14 +98,10 @@ def play(checkpoint=None, *, policy: Callable | None = None, agent: str | None =
         changes["termination"] = dataclasses.replace(base.termination, episode_length_s=seconds + 1)
     env = MoveEnv(dataclasses.replace(base, **changes))
     try:
-        if policy is None and agent is not None:
-            from robotmover.agents import make_agent
+        if policy is None:
+            from .checkpoint import policy_for
 
-            policy = make_agent(agent, env)
-        elif policy is None:
-            from .checkpoint import actor_from_checkpoint
-
-            policy = actor_from_checkpoint(data, env.get_observations(), env.num_actions)
+            policy = policy_for(env, None if agent is not None else data, agent)
         if demo is not None:
             if demo not in env.bank.clip_names:
                 raise ValueError(f"no reference clip named {demo!r}; the first ones are "
