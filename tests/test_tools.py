@@ -81,3 +81,23 @@ def test_reward_probe_reweights_the_terms_as_the_env_pays_them(tmp_path):
         assert s["steps"] > 0 and sum(s["ended_by"].values()) <= 2
         assert abs(s["reward"]["robotmover"] - s["env_reward"]) < 1e-5 * max(1.0, abs(s["env_reward"]))
         assert s["reward"]["rl"] != s["reward"]["robotmover"]
+
+
+def test_solver_sweep_applies_each_setting_and_reports_the_physics_checks(tmp_path):
+    """tools/solver_sweep.py: a setting reaches the env (4 substeps of 12.5 ms), the drag and the scripted
+    tracker run on it, and bad settings are refused by name."""
+    import pytest
+
+    sweep = _load("solver_sweep")
+    assert sweep.parse_settings("10:10:10, 4:2:3") == [(10, 10, 10), (4, 2, 3)]
+    for bad in ("10:10", "10:0:10", "a:b:c", ""):
+        with pytest.raises(ValueError, match="SUBSTEPS:ITERATIONS:LS_ITERATIONS|empty"):
+            sweep.parse_settings(bad)
+    out = tmp_path / "sweep.json"
+    assert sweep.main(["--device", "cpu", "--settings", "4:4:4", "--no-throughput", "--clips", "1",
+                       "--drag-worlds", "2", "--out", str(out)]) == 0
+    row = json.loads(out.read_text())["rows"][0]
+    assert row["setting"] == "4:4:4" and row["drag"]["substeps"] == 4 and abs(row["drag"]["sim_dt"] - 0.0125) < 1e-9
+    assert row["drag"]["commanded_speed"] == 0.25 and row["drag"]["chair_speed_mean"] > 0.0
+    assert row["scripted"]["episodes"] == 1 and sum(row["scripted"]["ended_by"].values()) >= 1
+    assert "throughput" not in row
