@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import pathlib
 
 import numpy as np
 import pytest
@@ -161,6 +162,20 @@ def test_eval_and_compare_cli(trained, tmp_path, capsys):
     assert "RobotMover" in text and "RL " in text and out.is_file()
     assert "eval.json" in text and "summary.json" in text, "the table says where each score came from"
     assert main(["compare", str(tmp_path / "nothing")]) == 2
+
+
+def test_compare_draws_time_to_score_curves_from_the_reported_runs(trained, tmp_path, capsys):
+    """`compare --curves` plots each run's held-out quick evaluations (progress.csv's eval_score) against
+    steps and wall time; a run that never made one is refused by name, before any image is written."""
+    reported = pathlib.Path(__file__).resolve().parent.parent / "docs/results/h100-2026-12-15"
+    runs = [str(reported / "chair-sd-rm"), str(reported / "chair-sd-rl")]
+    curves, bars = tmp_path / "curves.png", tmp_path / "bars.png"
+    assert main(["compare", *runs, "--out", str(bars), "--curves", str(curves)]) == 0
+    assert curves.is_file() and bars.is_file() and "curves.png" in capsys.readouterr().out
+    late, b2 = tmp_path / "late.png", tmp_path / "b2.png"
+    assert main(["compare", runs[0], str(trained.dir), "--allow-mixed", "--out", str(b2), "--curves", str(late)]) == 2
+    err = capsys.readouterr().err
+    assert "no held-out evaluation" in err and trained.dir.name in err and not late.exists() and not b2.exists()
 
 
 def test_play_with_a_target_velocity_writes_a_rollout(trained, tmp_path):

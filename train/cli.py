@@ -140,6 +140,9 @@ def register(subparsers) -> None:
     c.add_argument("--allow-mixed", action="store_true",
                    help="compare runs scored by `robotmover eval` (eval.json) with runs that only have the "
                         "training-end summary.json (fewer clips, one seed); without it compare refuses")
+    c.add_argument("--curves", default=None, metavar="IMAGE",
+                   help="also draw each run's held-out score against environment steps and wall time (its "
+                        "progress.csv) into this image: the time-to-score curves")
     c.set_defaults(func=_compare)
 
     x = subparsers.add_parser("export", help="export a policy: TorchScript, ONNX (with metadata) and policy.json "
@@ -397,9 +400,11 @@ _SUMMARY_KEYS = ("object", "mode", "method", "tracking_score_mean", "tracking_sc
 def _compare(args) -> int:
     from robotmover.files import check_writable
 
-    from .plots import METHOD_LABEL, plot_comparison
+    from .plots import METHOD_LABEL, plot_comparison, plot_time_to_score
 
     check_writable(args.out, what="--out", suffixes=IMAGE_SUFFIXES)
+    if args.curves:
+        check_writable(args.curves, what="--curves", suffixes=IMAGE_SUFFIXES)
     groups: dict = {}
     rows = []
     for r in args.runs:
@@ -425,13 +430,35 @@ def _compare(args) -> int:
                           "`robotmover eval --checkpoint RUN` on those, or pass --allow-mixed")
     for o, m, meth, mean, *_ in rows:
         groups.setdefault((o, m), {}).setdefault(meth, []).append(mean)
+    progress = _progress_of(args.runs) if args.curves else None  # refused before any image is drawn
     path = plot_comparison(groups, args.out)
+    if args.curves:
+        curves = plot_time_to_score(progress, args.curves, title="held-out score during training")
     print(f"{'object':<12} {'mode':<4} {'method':<11} {'score':>6} {'std':>6}  {'from':<12} {'clips x seeds':<13}  run")
     for o, m, meth, mean, std, src, size, name in sorted(rows, key=lambda r: r[:6]):
         print(f"{o:<12} {m:<4} {METHOD_LABEL.get(meth, meth):<11} {mean:6.3f} {std:6.3f}  {src:<12} {size:<13}  {name}")
     print(f"scores from {' and '.join(sorted(sources))}" + (" (mixed: --allow-mixed)" if len(sources) > 1 else ""))
-    print(f"wrote {path}")
+    print(f"wrote {path}" + (f" and {curves}" if args.curves else ""))
     return 0
+
+
+def _progress_of(runs) -> dict[str, list[dict]]:
+    """Each run folder's progress.csv rows, labelled by folder name (and method)."""
+    from .checkpoint import Run
+
+    out = {}
+    for r in runs:
+        run = Run(pathlib.Path(r))
+        if not run.progress.is_file():
+            raise FileNotFoundError(f"--curves needs {run.progress}: {r} has no progress.csv")
+        cfg = json.loads(run.config_path.read_text()) if run.config_path.is_file() else {}
+        method = ((cfg.get("env") or {}).get("reward") or {}).get("method")
+        rows = run.read_progress()
+        if not any(math.isfinite(r.get("eval_score", math.nan)) for r in rows):
+            raise ValueError(f"--curves: {run.dir.name}'s progress.csv has no held-out evaluation (eval_score); it "
+                             "trained with best_eval_interval 0 (the CPU default; --set best_eval_interval=N turns it on)")
+        out[run.dir.name + (f" ({method})" if method else "")] = rows
+    return out
 
 
 @cli_handler("export")

@@ -64,9 +64,15 @@ def plot_curves(rows: list[dict], out, *, title: str = "") -> pathlib.Path:
         for col, x in enumerate((steps, wall)):
             for i, (key, label, color) in enumerate(metrics):
                 ax = axes[i, col]
-                ax.plot(x, [r.get(key, np.nan) for r in rows], color=color)
+                ax.plot(x, [r.get(key, np.nan) for r in rows], color=color, label="training episodes")
                 if col == 0:
                     ax.set_ylabel(label)
+            held = _held_out(rows)
+            if held.any():  # the periodic quick evaluation on held-out clips (what best.pt is chosen by)
+                axes[0, col].plot(x[held], [rows[j]["eval_score"] for j in np.flatnonzero(held)], "o-", ms=3,
+                                  color="tab:red", label="held-out clips")
+                if col == 1:
+                    axes[0, col].legend(fontsize=7, loc="lower right")
             if terms:
                 ax = axes[-1, col]
                 values = np.array([[r[c] for c in terms.values()] for r in rows], dtype=np.float64)
@@ -84,6 +90,43 @@ def plot_curves(rows: list[dict], out, *, title: str = "") -> pathlib.Path:
         for ax in axes.ravel():
             ax.grid(alpha=0.3)
     fig.suptitle(title or "training")
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def _held_out(rows: list[dict]) -> np.ndarray:
+    """Which rows carry a held-out quick evaluation (``eval_score`` finite)."""
+    return np.array([np.isfinite(float(r.get("eval_score", np.nan) if r.get("eval_score") != "" else np.nan))
+                     for r in rows], dtype=bool)
+
+
+def plot_time_to_score(runs: dict[str, list[dict]], out, *, title: str = "") -> pathlib.Path:
+    """Held-out tracking score against environment steps (left) and wall time (right), one line per run.
+
+    ``runs`` maps a label to a run's ``progress.csv`` rows; the points are the periodic quick
+    evaluations on held-out clips (``eval_score``) that training writes every ``eval_interval``
+    iterations. Raises ValueError when a run has none."""
+    plt = _plt()
+    out = pathlib.Path(out)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True, constrained_layout=True)
+    for label, rows in runs.items():
+        held = _held_out(rows)
+        if not held.any():
+            raise ValueError(f"{label}: its progress.csv has no held-out evaluation (eval_score) to plot")
+        idx = np.flatnonzero(held)
+        score = [rows[j]["eval_score"] for j in idx]
+        steps, wall = _env_steps(rows)[idx], np.array([rows[j]["wall_s"] for j in idx]) / 60.0
+        line, = axes[0].plot(steps, score, "o-", ms=3, label=label)
+        axes[1].plot(wall, score, "o-", ms=3, color=line.get_color())
+    axes[0].set_xlabel("environment steps")
+    axes[1].set_xlabel("wall time [min]")
+    axes[0].set_ylabel("held-out tracking score")
+    axes[0].set_ylim(0.0, 1.0)
+    axes[0].legend(fontsize=7, loc="lower right")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    fig.suptitle(title or "time to score")
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
