@@ -31,5 +31,7 @@ def init_warp(device: str | None = None) -> str:
         index = int(m.group(1) or 0)
         if index >= count:
             raise DeviceError(f"device {device!r} asked for, but Warp finds {count or 'no'} CUDA device"
-                              f"{'s' if count != 1 else ''}; this machine has {have}")
+                              f"{'s' if count != 1 else ''}; this machine has {have}"
+                              + ("; pass --device cpu to run here (a checkpoint trained on a GPU asks for its "
+                                 "training device unless --device names another)" if count == 0 else ""))
     return device

@@ -71,3 +71,20 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, monkeypatch,
     assert len(err.splitlines()) == 1 and err.startswith(f"robotmover {verb}: error:"), err
     assert "Traceback" not in err and "allow_pickle" not in err and "weights_only" not in err
     assert _tree(tmp_path) == before, "a refused command wrote or removed files"
+
+
+def test_a_gpu_checkpoint_on_a_cpu_only_machine_says_to_pass_device_cpu(tmp_path, capsys):
+    """A reported run's policy (trained on cuda:0) keeps its device; where there is no GPU, the error says
+    what to pass instead of leaving the user to guess."""
+    import pathlib
+
+    import warp as wp
+
+    wp.init()
+    if wp.is_cuda_available():
+        pytest.skip("this machine has a GPU: the checkpoint's device exists")
+    ckpt = pathlib.Path(__file__).resolve().parent.parent / "docs/results/h200-2026-12-16/chair-sd-rm-s1/policy.pt"
+    assert main(["eval", "--checkpoint", str(ckpt), "--clips", "1", "--seeds", "1", "--out", str(tmp_path / "ev")]) == 2
+    err = capsys.readouterr().err
+    assert "'cuda:0' asked for" in err and "pass --device cpu" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "ev").exists()
