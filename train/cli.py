@@ -421,7 +421,7 @@ def _compare(args) -> int:
         if missing:
             raise ValueError(f"{src} is not an evaluation summary: it lacks {', '.join(missing)}")
         rows.append((s["object"], s["mode"], s["method"], s["tracking_score_mean"], s["tracking_score_std"], src.name,
-                     f"{s.get('clips', '?')}x{s.get('seeds', '?')}", d.name))
+                     f"{s.get('clips', '?')}x{s.get('seeds', '?')}", d.name, s.get("iteration", "?")))
     sources = {row[5] for row in rows}
     if len(sources) > 1 and not args.allow_mixed:
         only = [row[7] for row in rows if row[5] == "summary.json"]
@@ -434,9 +434,11 @@ def _compare(args) -> int:
     path = plot_comparison(groups, args.out)
     if args.curves:
         curves = plot_time_to_score(progress, args.curves, title="held-out score during training")
-    print(f"{'object':<12} {'mode':<4} {'method':<11} {'score':>6} {'std':>6}  {'from':<12} {'clips x seeds':<13}  run")
-    for o, m, meth, mean, std, src, size, name in sorted(rows, key=lambda r: r[:6]):
-        print(f"{o:<12} {m:<4} {METHOD_LABEL.get(meth, meth):<11} {mean:6.3f} {std:6.3f}  {src:<12} {size:<13}  {name}")
+    print(f"{'object':<12} {'mode':<4} {'method':<11} {'score':>6} {'std':>6}  {'from':<12} {'clips x seeds':<13} "
+          f"{'iteration':>9}  run")
+    for o, m, meth, mean, std, src, size, name, it in sorted(rows, key=lambda r: r[:6]):
+        print(f"{o:<12} {m:<4} {METHOD_LABEL.get(meth, meth):<11} {mean:6.3f} {std:6.3f}  {src:<12} {size:<13} "
+              f"{it:>9}  {name}")
     print(f"scores from {' and '.join(sorted(sources))}" + (" (mixed: --allow-mixed)" if len(sources) > 1 else ""))
     print(f"wrote {path}" + (f" and {curves}" if args.curves else ""))
     return 0
