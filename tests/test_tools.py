@@ -81,6 +81,8 @@ def test_reward_probe_reweights_the_terms_as_the_env_pays_them(tmp_path):
         assert s["steps"] > 0 and sum(s["ended_by"].values()) <= 2
         assert abs(s["reward"]["robotmover"] - s["env_reward"]) < 1e-5 * max(1.0, abs(s["env_reward"]))
         assert s["reward"]["rl"] != s["reward"]["robotmover"]
+        assert 0.0 <= s["contact_lost_share"] <= 1.0 and s["gate_flips_per_episode"] >= 0.0
+        assert s["cv"]["track"] >= 0.0 and s["cv"]["imitation"] >= 0.0
 
 
 def test_solver_sweep_applies_each_setting_and_reports_the_physics_checks(tmp_path):

@@ -17,7 +17,9 @@ With ``--checkpoint`` it plays a trained SD policy instead, once per ``--base-sc
 multiplies the policy's base-velocity actions (its arm and gripper actions unchanged), and prints
 each method's per-step reward on the same steps (RobotMover's, RL's: their weights from
 ``RewardConfig.term_weights``) beside the tracking term: whether driving faster than the policy
-does would raise the reward it was trained on, or only the score.
+does would raise the reward it was trained on, or only the score. It also reports the imitation
+gate: the share of live steps without gripper contact (which pay imitation 0), the gate's flips per
+episode, and each task term's per-step coefficient of variation (std / mean).
 """
 
 from __future__ import annotations
@@ -101,21 +103,31 @@ def scale_probe(checkpoint, scales=(1.0, 1.25, 1.5), *, clips: int = 10, device:
                 return a
 
             reason = np.zeros(clips, dtype=np.int64)
-            terms, rewards = [], []
+            terms, rewards, contact = [], [], []
             for _, d, live in first_episodes(env, scaled, clip_ids, desc=f"base x{k:g}"):
                 t = env.rewards.terms.numpy().astype(np.float64)
                 terms.append(np.where(live[:, None], t, np.nan))
                 rewards.append(np.where(live, env.rewards.reward.numpy().astype(np.float64), np.nan))
+                contact.append(np.where(live, env.gripper_contact.numpy() > 0, np.nan))
                 new = d & live
                 reason[new] = env.episode.ep.reason.numpy()[new]
             terms = np.asarray(terms)  # [T, W, terms], NaN after a world's first episode
             mean = {name: float(np.nanmean(terms[..., i])) for i, name in enumerate(TERMS)}
+            contact = np.asarray(contact)  # [T, W]: 1 gripper in contact (the imitation gate open), NaN after
+            flips = np.nansum(np.abs(np.diff(contact, axis=0)), axis=0)
             out["scales"][str(k)] = {
                 "terms": mean,
                 "reward": {m: float(sum(w[name] * mean[name] for name in TERMS)) for m, w in weights.items()},
                 "env_reward": float(np.nanmean(rewards)),  # what the env paid the trained method, as a check
                 "steps": int(np.sum(~np.isnan(terms[..., 0]))),
                 "ended_by": {n: int(np.sum((reason & b) != 0)) for n, b in REASON_BITS.items()},
+                # the imitation term's gate: steps without gripper contact pay it 0, whatever the tracking
+                "contact_lost_share": float(1.0 - np.nanmean(contact)),
+                "gate_flips_per_episode": float(flips.mean()),
+                # per-step noise of each task term (std / mean over every live world-step): the chain factor
+                # and the gate add to imitation's what track does not have
+                "cv": {name: float(np.nanstd(terms[..., TERMS.index(name)]) / max(mean[name], 1e-12))
+                       for name in ("track", "imitation")},
             }
     finally:
         env.close()
@@ -141,13 +153,15 @@ def main(argv=None) -> int:
             p.error("--base-scales takes non-negative factors, e.g. 1,1.25,1.5")
         res = scale_probe(a.checkpoint, scales, clips=a.clips, device=a.device)
         print(f"{res['checkpoint']} (trained: {res['trained_method']}), {res['clips']} held-out clips")
-        print(f"{'base x':>6} {'track':>7} {'imitation':>9} {'regularizers':>12} {'RM reward':>10} {'RL reward':>10}  ended")
+        print(f"{'base x':>6} {'track':>7} {'imitation':>9} {'regularizers':>12} {'RM reward':>10} {'RL reward':>10} "
+              f"{'no contact':>10} {'gate flips':>10} {'cv track':>8} {'cv imit.':>8}  ended")
         for k, r in res["scales"].items():
             t = r["terms"]
             reg = r["reward"]["robotmover"] - t["imitation"]  # the regularizers: the same in every method
             ends = {n: c for n, c in r["ended_by"].items() if c}
             print(f"{float(k):6.2f} {t['track']:7.3f} {t['imitation']:9.3f} {reg:12.4f} "
-                  f"{r['reward']['robotmover']:10.4f} {r['reward']['rl']:10.4f}  {ends}")
+                  f"{r['reward']['robotmover']:10.4f} {r['reward']['rl']:10.4f} {r['contact_lost_share']:10.1%} "
+                  f"{r['gate_flips_per_episode']:10.1f} {r['cv']['track']:8.3f} {r['cv']['imitation']:8.3f}  {ends}")
         if a.json:
             with open(a.json, "w") as f:
                 json.dump(res, f, indent=1)
