@@ -447,6 +447,7 @@ def _compare(args) -> int:
 def _progress_of(runs) -> dict[str, list[dict]]:
     """Each run folder's progress.csv rows, labelled by folder name (and method)."""
     from .checkpoint import Run
+    from .plots import held_out_rows
 
     out = {}
     for r in runs:
@@ -456,7 +457,7 @@ def _progress_of(runs) -> dict[str, list[dict]]:
         cfg = json.loads(run.config_path.read_text()) if run.config_path.is_file() else {}
         method = ((cfg.get("env") or {}).get("reward") or {}).get("method")
         rows = run.read_progress()
-        if not any(math.isfinite(r.get("eval_score", math.nan)) for r in rows):
+        if not held_out_rows(rows).any():
             raise ValueError(f"--curves: {run.dir.name}'s progress.csv has no held-out evaluation (eval_score); it "
                              "trained with best_eval_interval 0 (the CPU default; --set best_eval_interval=N turns it on)")
         out[run.dir.name + (f" ({method})" if method else "")] = rows

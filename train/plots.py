@@ -67,7 +67,7 @@ def plot_curves(rows: list[dict], out, *, title: str = "") -> pathlib.Path:
                 ax.plot(x, [r.get(key, np.nan) for r in rows], color=color, label="training episodes")
                 if col == 0:
                     ax.set_ylabel(label)
-            held = _held_out(rows)
+            held = held_out_rows(rows)
             if held.any():  # the periodic quick evaluation on held-out clips (what best.pt is chosen by)
                 axes[0, col].plot(x[held], [rows[j]["eval_score"] for j in np.flatnonzero(held)], "o-", ms=3,
                                   color="tab:red", label="held-out clips")
@@ -95,23 +95,28 @@ def plot_curves(rows: list[dict], out, *, title: str = "") -> pathlib.Path:
     return out
 
 
-def _held_out(rows: list[dict]) -> np.ndarray:
-    """Which rows carry a held-out quick evaluation (``eval_score`` finite)."""
-    return np.array([np.isfinite(float(r.get("eval_score", np.nan) if r.get("eval_score") != "" else np.nan))
-                     for r in rows], dtype=bool)
+def held_out_rows(rows: list[dict]) -> np.ndarray:
+    """Which rows carry a held-out quick evaluation (``eval_score`` a finite number; empty cells do not)."""
+    def finite(v) -> bool:
+        try:
+            return bool(np.isfinite(float(v)))
+        except (TypeError, ValueError):
+            return False
+
+    return np.array([finite(r.get("eval_score")) for r in rows], dtype=bool)
 
 
 def plot_time_to_score(runs: dict[str, list[dict]], out, *, title: str = "") -> pathlib.Path:
     """Held-out tracking score against environment steps (left) and wall time (right), one line per run.
 
     ``runs`` maps a label to a run's ``progress.csv`` rows; the points are the periodic quick
-    evaluations on held-out clips (``eval_score``) that training writes every ``eval_interval``
+    evaluations on held-out clips (``eval_score``) that training writes every ``best_eval_interval``
     iterations. Raises ValueError when a run has none."""
     plt = _plt()
     out = pathlib.Path(out)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True, constrained_layout=True)
     for label, rows in runs.items():
-        held = _held_out(rows)
+        held = held_out_rows(rows)
         if not held.any():
             raise ValueError(f"{label}: its progress.csv has no held-out evaluation (eval_score) to plot")
         idx = np.flatnonzero(held)
