@@ -15,7 +15,7 @@ import numpy as np
 
 from robotmover.kernels.episode import REASON_BITS
 
-from .checkpoint import actor_from_checkpoint, env_config_of, load_checkpoint, policy_for
+from .checkpoint import env_config_of, load_checkpoint, policy_for
 
 __all__ = ["evaluate", "first_episodes", "load_policy", "run_episodes", "write_rollout"]
 
@@ -23,7 +23,7 @@ __all__ = ["evaluate", "first_episodes", "load_policy", "run_episodes", "write_r
 def load_policy(checkpoint, env):
     """The trained actor of ``checkpoint`` as a deterministic inference policy for ``env`` (no runner built)."""
     data = load_checkpoint(checkpoint)
-    return actor_from_checkpoint(data, env.get_observations(), env.num_actions), data
+    return policy_for(env, data), data
 
 
 def eval_clips(bank, clips: int, seed: int = 0, split: str = "eval") -> np.ndarray:
