@@ -4,8 +4,10 @@
 #
 #   source tools/gpu_setup.sh && ENVS=2048 MINUTES=4 RUNS="..." tools/gpu_train.sh
 #
-# 1. Unpacks the GPU bundle (.gpu-bundle/p2, with p1 copied to /tmp/gb by the call before) into
-#    /tmp/site, unless a warm machine already has it, and installs robotmover there (no network).
+# 1. Unpacks the GPU bundle into /tmp/site, unless a warm machine already has it, and installs robotmover
+#    there (no network). The bundle travels in parts that each fit a call beside the tracked tree (64 MiB
+#    in all): `tools/gpu_bundle_split.sh` cuts it into .gpu-bundle/b1, b2, b3; the calls before copy b1
+#    and b2 to /tmp/gb, this one carries b3 (the last, small part, leaving room for the kernel cache).
 # 2. Restores Warp's kernel cache from $WARP_CACHE_PARTS (default scratch/warpcache/part*, carried) into
 #    /tmp/warpcache when the machine has none: a fresh machine then skips the ~200 s first build.
 # 3. Exports PYTHONPATH, WARP_CACHE_PATH, PYTHONUNBUFFERED and MPLBACKEND, and prints the card and the
@@ -15,11 +17,13 @@
 _t0=$(date +%s)
 export PYTHONPATH=/tmp/site WARP_CACHE_PATH=/tmp/warpcache PYTHONUNBUFFERED=1 MPLBACKEND=Agg
 if [[ ! -d /tmp/site/warp ]]; then
-  if ! ls /tmp/gb/part.* >/dev/null 2>&1 || [[ ! -d .gpu-bundle/p2 ]]; then
-    echo "gpu_setup: no bundle: copy .gpu-bundle/p1 to /tmp/gb in the call before and carry .gpu-bundle/p2" >&2
+  mkdir -p /tmp/gb && cp .gpu-bundle/*/part.* /tmp/gb/ 2>/dev/null  # the part carried into this call
+  if ! ls /tmp/gb/part.* >/dev/null 2>&1; then
+    echo "gpu_setup: no bundle: copy the earlier parts (.gpu-bundle/b1, b2) to /tmp/gb in the calls before and carry the last (b3)" >&2
     return 3 2>/dev/null || exit 3
   fi
-  cp .gpu-bundle/p2/* /tmp/gb/ && mkdir -p /tmp/site && cat /tmp/gb/part.* | tar -xJ -C /tmp/site
+  mkdir -p /tmp/site && cat /tmp/gb/part.* | tar -xJ -C /tmp/site \
+    || { echo "gpu_setup: the bundle did not unpack: a part is missing ($(ls /tmp/gb | tr '\n' ' '))" >&2; rm -rf /tmp/site; return 3 2>/dev/null || exit 3; }
 fi
 python3 -m pip install -q --no-deps --no-build-isolation --no-index -e . >/tmp/gpu_setup_pip.log 2>&1 \
   || { echo "gpu_setup: pip install failed:" >&2; tail -5 /tmp/gpu_setup_pip.log >&2; }
