@@ -179,6 +179,8 @@ def finish_episodes(
 @wp.kernel(enable_backward=False)
 def clear_masked(
     mask: wp.array[wp.bool],
+    no_contact_start: int,  # the no-contact counter's start (negative: a grace before the first contact)
+    contact_start: int,  # the contact flag's start: 1 when the gripper starts on the grasp
     # output
     ep: Episodes,
     track_sum: wp.array[float],
@@ -190,21 +192,22 @@ def clear_masked(
 ):
     """Zero a reset world's episode counters and action history (launch dim world_count).
 
-    The gripper starts closed on the grasp, so its contact flag starts at 1 until the first
-    physics step measures it.
+    With the grasped start the gripper starts closed on the grasp, so its contact flag starts at 1 until
+    the first physics step measures it; the open start has no contact yet (``contact_start`` 0) and a
+    grace before its first (``no_contact_start`` < 0: ``drop_steps - no_contact_start`` steps).
     """
     world = wp.tid()
     if not mask[world]:
         return
     ep.length[world] = 0
-    ep.no_contact_steps[world] = 0
+    ep.no_contact_steps[world] = no_contact_start
     track_sum[world] = 0.0
     for k in range(episode_sums.shape[1]):
         episode_sums[world, k] = 0.0
     for j in range(actions.shape[1]):
         prev_actions[world, j] = 0.0
         actions[world, j] = 0.0
-    gripper_contact[world] = 1
+    gripper_contact[world] = contact_start
     base_twist[world] = wp.spatial_vector()
 
 

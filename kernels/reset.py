@@ -303,8 +303,8 @@ class ResetPose:
     home: wp.array[float]  # [motor_count] home targets (legs home, arm stowed, gripper closed)
     arm_motor: wp.array[wp.int32]  # [arm_joint_count] the arm's motors, shoulder first
     gripper_motor: int
-    finger_contact: float  # gripper angle touching the grasped material [rad]
-    finger_target: float  # the finger's servo target while holding [rad]
+    finger_start: float  # the finger's angle at reset [rad]: touching the material (grasped start), open (open start)
+    finger_nominal: float  # the finger's zero-action servo target [rad]: the holding squeeze (grasped), half-closed (open)
     default_q: wp.array[float]  # [coord_count] the model's default coordinates (wheels etc.)
 
 
@@ -318,8 +318,9 @@ def write_motor_pose(
     joint_target_q: wp.array[float],
     nominal: wp.array2d[float],
 ):
-    """One robot's motors at reset: legs home, the arm at its grasp angles, the finger touching the
-    material with its servo target a squeeze beyond; the zero-action targets alike."""
+    """One robot's motors at reset: legs home, the arm at its reset angles (on the grasp, or at the open
+    start's standoff), the finger at its start angle with its zero-action servo target; the
+    zero-action targets alike."""
     for m in range(pose.motor_coord.shape[0]):
         nominal[world, m] = pose.home[m]
         joint_target_q[c0 + pose.motor_coord[m]] = pose.home[m]
@@ -330,9 +331,9 @@ def write_motor_pose(
         joint_target_q[c0 + pose.motor_coord[m]] = q_arm[world, i]
         joint_q[c0 + pose.motor_coord[m]] = q_arm[world, i]
     g = c0 + pose.motor_coord[pose.gripper_motor]
-    joint_q[g] = pose.finger_contact
-    nominal[world, pose.gripper_motor] = pose.finger_target
-    joint_target_q[g] = pose.finger_target
+    joint_q[g] = pose.finger_start
+    nominal[world, pose.gripper_motor] = pose.finger_nominal
+    joint_target_q[g] = pose.finger_nominal
 
 
 @wp.kernel(enable_backward=False)
@@ -549,10 +550,15 @@ class Reset:
             an episode may start.
         place, arm, ik, pose, draw: the static parameters of the five kernels.
         ik_start: [arm_joint_count] the nominal grasp every world's IK iterates from.
+        ik_grasp: the open start's grasp itself (``ik`` then solves the standoff pose the arm starts
+            at): solved after it into ``q_grasp`` [world_count, arm_joint_count], the arm angles that
+            would put the jaw on the grasp (what the scripted tracker reaches for); None: the grasped
+            start, ``q_grasp`` is ``q_arm``.
     """
 
     def __init__(self, world_count: int, *, seed: int, clip_pool, min_frames: int, place: PlaceParams,
-                 arm: ArmChain, ik: IkParams, ik_start, pose: ResetPose, draw: ObjectDraw, device):
+                 arm: ArmChain, ik: IkParams, ik_start, pose: ResetPose, draw: ObjectDraw, device,
+                 ik_grasp: "IkParams | None" = None):
         W = world_count
         z = lambda shape, dtype=float: wp.zeros(shape, dtype=dtype, device=device)  # noqa: E731
         self.seed, self.min_frames, self.device, self.world_count = int(seed), int(min_frames), device, W
@@ -566,6 +572,9 @@ class Reset:
         self.placement.object_quat, self.placement.base_height = z(W, wp.quat), z(W)
         self.q_arm = z((W, len(ik_start)))
         self.ik_residual = z(W)
+        self.ik_grasp = ik_grasp
+        self.q_grasp, self.grasp_residual = (self.q_arm, self.ik_residual) if ik_grasp is None else (
+            z((W, len(ik_start))), z(W))
         self.drawn_mass, self.drawn_friction = z(W), z(W)
 
     def launch(self, mask, ep, bank: BankArrays, model, state, control, nominal, *, sample: bool = True):
@@ -577,6 +586,11 @@ class Reset:
         wp.launch(self._arm_ik, dim=W, device=dev, inputs=[
             mask, p.base_height, p.object_pos, p.object_quat, self.arm, self.ik, self.ik_init],
             outputs=[self.q_arm, self.ik_residual])
+        if self.ik_grasp is not None:  # open start: the grasp the arm starts short of (the kernel turns the
+            # first joint toward the target from its start, so it starts from the nominal grasp too)
+            wp.launch(self._arm_ik, dim=W, device=dev, inputs=[
+                mask, p.base_height, p.object_pos, p.object_quat, self.arm, self.ik_grasp, self.ik_init],
+                outputs=[self.q_grasp, self.grasp_residual])
         wp.launch(write_reset_state, dim=W, device=dev, inputs=[mask, self.pose, p, self.q_arm],
                   outputs=[state.joint_q, state.joint_qd, control.joint_target_q, nominal])
         self._randomize(mask, model)

@@ -9,8 +9,9 @@ They are the floor and the ceiling a learned policy is judged between (``robotmo
   and the reference clip's. It drives the kinematic base so that the object, taken as rigidly
   held, follows the reference: feed-forward on the reference's velocity, feedback on the pose
   error, and the lever-arm term that turns the object's desired twist into the base's. The arm
-  holds the grasp (zero arm action). If the grasp and the set-up are right, this scores close
-  to the best a policy could.
+  holds the grasp (zero arm action); from the open start (``reset.start='open'``) it first
+  reaches from the standoff to the grasp and closes the gripper, the base waiting for the contact.
+  If the grasp and the set-up are right, this scores close to the best a policy could.
 - :class:`RandomAgent` draws uniform actions in [-1, 1]: a way to see the scene move.
 - :class:`TeleopAgent` (SD mode) stands in for the paper's two teleoperation baselines, an
   operator who is told the object's target velocity and drives the robot's *root* with it:
@@ -90,7 +91,8 @@ class ScriptedAgent:
     action would be). It reads poses only: velocities jitter with the contacts.
     """
 
-    def __init__(self, env, *, gain_pos: float = 1.0, gain_yaw: float = 3.0):
+    def __init__(self, env, *, gain_pos: float = 1.0, gain_yaw: float = 3.0, reach_after_s: float = 0.4,
+                 close_after_s: float = 0.8, close_s: float = 0.5):
         import torch
 
         if env.config.mode != "sd":
@@ -101,6 +103,44 @@ class ScriptedAgent:
         self.gain_yaw = float(gain_yaw)
         self._scale = torch.tensor(env.config.action.sd_scale, dtype=torch.float32, device=env.torch_device)
         self._actions = torch.zeros(env.num_envs, env.num_actions, device=env.torch_device)
+        # the open start (reset.start='open'): reach from the standoff to the grasp with the gripper
+        # open, close it after ``close_after_s``; the base waits for the contact
+        self.open_start = bool(getattr(env, "open_start", False))
+        self.reach_after = int(round(reach_after_s / env.dt))
+        self.close_after = int(round(close_after_s / env.dt))
+        self.close_steps = max(1, int(round(close_s / env.dt)))
+        if self.open_start:
+            r, dev = env.robot, env.torch_device
+            cols = r.motor_action(env.config.mode)
+            self._arm_cols = torch.tensor([cols[m] for m in r.arm_motors], dtype=torch.long, device=dev)
+            self._arm_coords = torch.tensor([int(r.motor_coord[m]) for m in r.arm_motors], dtype=torch.long, device=dev)
+            self._grip_col = cols[r.gripper_motor]
+            self._arm_bias = torch.zeros(env.num_envs, len(r.arm_motors), device=dev)
+
+    def _reach_and_close(self, a):
+        """Open start: the arm servoed (the IK's angles plus an integral term that takes out the PD's
+        sag under gravity, which would land the open jaw on the material's edge) to the standoff pose
+        for ``reach_after`` steps, then onto the grasp; the gripper open until ``close_after``, then
+        closing over ``close_steps``, from when the arm's target is the grasp's IK angles alone (the grasped start's zero
+        arm action); the base waits for the contact."""
+        import torch
+        import warp as wp
+
+        env = self.env
+        length = env.episode_length_buf
+        q_grasp, q_nominal = wp.to_torch(env.resets.q_grasp), wp.to_torch(env.resets.q_arm)
+        goal = torch.where((length < self.reach_after)[:, None], q_nominal, q_grasp)
+        q = wp.to_torch(env.state0.joint_q).view(env.num_envs, env.index.coord_count)[:, self._arm_coords]
+        reaching = (length > 0) & (length < self.close_after)
+        # closed on the material, the arm holds the grasp angles as it does after a grasped start
+        self._arm_bias = torch.where(reaching[:, None], self._arm_bias + 0.5 * (goal - q), torch.zeros_like(q))
+        reach = (goal + self._arm_bias - q_nominal) / self._scale[self._arm_cols]
+        a[:, self._arm_cols] = reach.clamp(-1.0, 1.0)
+        # close over ``close_steps``: a finger slammed shut from fully open knocks the object over
+        closing = ((length - self.close_after).float() / self.close_steps).clamp(0.0, 1.0)
+        a[:, self._grip_col] = 2.0 * closing - 1.0
+        holding = wp.to_torch(env.gripper_contact).bool() & (length >= self.close_after)
+        a[:, :6] *= holding[:, None].float()  # the base waits for the grasp
 
     def base_twist(self, robot: int = 0):
         """The desired base twist (vx, vy, wz) of robot slot ``robot`` in its robot-plane frame,
@@ -147,6 +187,8 @@ class ScriptedAgent:
             a[:, k * A + 0] = twist[:, 0] / self._scale[0]
             a[:, k * A + 1] = twist[:, 1] / self._scale[1]
             a[:, k * A + 5] = twist[:, 2] / self._scale[5]
+        if self.open_start:
+            self._reach_and_close(a)
         return a
 
 
@@ -226,6 +268,10 @@ def make_agent(name: str, env, *, seed: int = 0):
     Raises:
         ValueError: an unknown name, or a one-robot agent (teleoperation) for a world of two robots.
     """
+    if name in ("teleop_root", "teleop_root_arm") and getattr(env, "open_start", False):
+        raise ValueError(f"the {name} agent starts from a made grasp (the paper's hardware protocol: the robot is "
+                         "teleoperated to a stable grasp first); this env starts open (reset.start='open'): use "
+                         "reset.start='grasped', or the scripted, zero or random agent")
     if name in ("teleop_root", "teleop_root_arm") and getattr(env, "robot_count", 1) > 1:
         raise ValueError(f"the {name} agent drives one robot; these worlds hold {env.robot_count} "
                          "(EnvConfig.chain=per_robot): use scripted, zero or random, or a trained checkpoint")

@@ -252,6 +252,22 @@ class ActionConfig:
 class ResetConfig:
     """Episode starts: placement retargeting, noise, domain randomization."""
 
+    start: str = "grasped"
+    """How an episode starts. 'grasped' (the design spec's reset, default): the arm's jaw on the grasp,
+    the finger closed on the material, the zero action holding it. 'open' (the paper's simulation:
+    the robot "at its default pose" with "the gripper positioned near the object, allowing blind
+    contact"): the arm solved for a jaw point ``standoff`` back from the grasp along its approach and
+    ``clearance`` off the material, the gripper fully open; the gripper's action column then spans open (-1) to the holding squeeze (+1),
+    the zero action half-closed, and an episode that has not touched the object within
+    ``TerminationConfig.grasp_time`` ends as dropped. One robot per world."""
+    standoff: float = 0.03
+    """'open' start: how far back along the grasp's approach the jaw point starts [m]. The SD arm action
+    (+-0.3 rad offsets from the start pose) bounds it: over 32 chair resets the grasp is up to 0.25 rad
+    (elbow) from the start at 0.03 m, 0.43 rad at 0.05 m, out of the action's reach."""
+    clearance: float = 0.015
+    """'open' start: how far the jaw starts off the material's face, along the jaw's normal [m] (the
+    arm's PD sags by ~1-3 cm under gravity when nothing supports the hand: without it the open jaw
+    lands on the material's edge)."""
     reach: float | None = None
     """Horizontal shoulder-to-grasp distance the object placement is retargeted to [m]; None: the
     robot's own (``RobotSpec.reach``, 0.62 m for Spot)."""
@@ -286,7 +302,9 @@ class ResetConfig:
     table's leg with ~3 kN)."""
 
     def __post_init__(self):
-        validate(self, splay=between(0.0, 0.5 * math.pi), grasp_spacing=_POS, grasp_margin=_NONNEG, reach=_POS, pos_noise=_NONNEG, yaw_noise=between(0.0, math.pi), height_noise=_NONNEG,
+        validate(self, start=one_of("grasped", "open"), standoff=between(0.0, 0.3),
+                 clearance=between(0.0, 0.1),
+                 splay=between(0.0, 0.5 * math.pi), grasp_spacing=_POS, grasp_margin=_NONNEG, reach=_POS, pos_noise=_NONNEG, yaw_noise=between(0.0, math.pi), height_noise=_NONNEG,
                  mass_scale=ordered_range(0.0), friction_scale=ordered_range(0.0),
                  mass_constants=one_of("fast", "exact"), min_episode_s=_NONNEG, ik_iterations=at_least(1))
 
@@ -297,6 +315,9 @@ class TerminationConfig:
 
     drop_time: float = 1.0
     """Episode ends after this long without gripper contact [s]."""
+    grasp_time: float = 2.0
+    """'open' start (``ResetConfig.start``): an episode that has not touched the object this long after
+    its start ends as dropped [s]; from the first contact on, ``drop_time`` applies."""
     collision: bool = True
     """End the episode when the object touches a non-gripper robot body."""
     collision_force: float = 5.0
@@ -311,7 +332,7 @@ class TerminationConfig:
     """Time-out [s] (an episode also times out at the end of its clip)."""
 
     def __post_init__(self):
-        validate(self, drop_time=_POS, collision_force=_NONNEG, base_height_min=_NONNEG,
+        validate(self, drop_time=_POS, grasp_time=_POS, collision_force=_NONNEG, base_height_min=_NONNEG,
                  base_tilt_max=between(0.0, math.pi, lo_open=True), object_tilt_max=between(0.0, math.pi, lo_open=True),
                  episode_length_s=_POS)
 

@@ -71,6 +71,10 @@ class MoveEnv:
         self.clip_pool_ids = self.bank.split(cfg.clips)
         if R > 1:
             self._two_grasps()  # fails early for an object too small for two grasps
+        self.open_start = cfg.reset.start == "open"
+        if self.open_start and R > 1:
+            raise ValueError("reset.start='open' (the paper's blind-contact start) is built for one robot per world; "
+                             f"this env has robot_count={R}: use reset.start='grasped'")
         self.min_frames = max(2, int(round(cfg.reset.min_episode_s / cfg.control_dt)))
         if int(self.bank.clip_length[self.clip_pool_ids].max()) <= self.min_frames:
             raise ValueError(f"reference clips are at most {int(self.bank.clip_length.max())} frames; episodes need "
@@ -207,8 +211,20 @@ class MoveEnv:
         dofs = list(r.motor_dof)
         return Actions(self.num_envs, motor_action=r.motor_action(cfg.mode), motor_coord=r.motor_coord,
                        lower=m.joint_limit_lower.numpy()[dofs], upper=m.joint_limit_upper.numpy()[dofs],
-                       scale=cfg.action.scale(cfg.mode), clip=cfg.action.clip, coord_count=self.index.coord_count,
+                       scale=self.action_scale(slot), clip=cfg.action.clip, coord_count=self.index.coord_count,
                        base=base, accel=(cfg.action.base_accel, cfg.action.base_ang_accel), device=self.wp_device)
+
+    def action_scale(self, slot: int = 0) -> tuple[float, ...]:
+        """Each action column's scale as the env applies it: ``ActionConfig``'s, except the open start's
+        gripper column, which spans the finger from open (-1) to the holding squeeze (+1) around the
+        half-closed zero action (signed: ``target = nominal + scale * a``)."""
+        cfg, r = self.config, self.robots[slot]
+        scale = list(cfg.action.scale(cfg.mode))
+        if self.open_start:
+            grip = self.index.grip
+            hold = grip.hold_target(self.robot_spec.grip_torque, self.robot_spec.gripper_closed)
+            scale[r.motor_action(cfg.mode)[r.gripper_motor]] = 0.5 * (hold - self.robot_spec.gripper_open)
+        return tuple(scale)
 
     def _contact_shapes(self):
         from robotmover.kernels.contact import ContactShapes
@@ -260,6 +276,17 @@ class MoveEnv:
         path = [r.keypoint(k) for k in ("gripper", "wrist", "elbow", "shoulder", "base")]
         return float(sum(np.linalg.norm(kp_home[a] - kp_home[b]) for a, b in zip(path, path[1:])))
 
+    @property
+    def _episode_start(self) -> tuple[int, int]:
+        """(no-contact counter, contact flag) a reset world starts with. Grasped start: (0, 1), the
+        gripper holds from the first step. Open start: no contact yet, and the counter starts
+        ``grasp_time - drop_time`` below zero, so an episode that never touches the object ends as
+        dropped after ``grasp_time``, and one that has held ends ``drop_time`` after it let go."""
+        if not self.open_start:
+            return 0, 1
+        t = self.config.termination
+        return int(round(t.drop_time / self.dt)) - int(round(t.grasp_time / self.dt)), 0
+
     def _termination_params(self):
         from robotmover.kernels.episode import TerminationParams
 
@@ -289,7 +316,8 @@ class MoveEnv:
                       place=place, arm=arm, ik=ik, ik_start=self._nominal_arm(arm, reach), draw=self._object_draw(),
                       device=self.wp_device)
         if self.robot_count == 1:
-            return Reset(self.num_envs, pose=self._reset_pose(), **common)
+            ik_grasp = self._ik_params(rc.ik_iterations, on_grasp=True) if self.open_start else None
+            return Reset(self.num_envs, pose=self._reset_pose(), ik_grasp=ik_grasp, **common)
         y_min, y_max = self._two_grasps()
         robot_place = []
         for slot in range(self.robot_count):
@@ -326,15 +354,22 @@ class MoveEnv:
         a.tool = self._vec3(r.gripper_offset)
         return a
 
-    def _ik_params(self, iterations: int):
+    def _ik_params(self, iterations: int, *, on_grasp: bool | None = None):
+        """The reset IK's target: the jaw point on the grasp, or (``on_grasp`` False; default: the open
+        start) ``reset.standoff`` back from it along the grasp's approach and ``reset.clearance`` off
+        the material."""
         import warp as wp
 
         from robotmover.kernels.reset import IkParams
 
+        on_grasp = not self.open_start if on_grasp is None else on_grasp
+        rc = self.config.reset
+        standoff, clearance = (0.0, 0.0) if on_grasp else (rc.standoff, rc.clearance)
         g = self.object_spec.grasp
         z = quat_rotate(g.quat, [0.0, 0.0, 1.0])
+        x = quat_rotate(g.quat, [1.0, 0.0, 0.0])
         p = IkParams()
-        p.grasp_jaw = self._vec3(np.asarray(g.pos) - 0.5 * g.thickness * z)
+        p.grasp_jaw = self._vec3(np.asarray(g.pos) - (0.5 * g.thickness + clearance) * z - standoff * x)
         p.grasp_quat = wp.quat(*g.quat)
         p.iterations, p.rot_weight, p.damping = int(iterations), 0.3, 1.0e-3
         return p
@@ -364,8 +399,11 @@ class MoveEnv:
             ix.object.coord
         p.motor_coord, p.arm_motor, p.gripper_motor = self._i32(r.motor_coord), self._i32(r.arm_motors), r.gripper_motor
         p.home = wp.array(np.asarray(r.home, dtype=np.float32), dtype=float, device=self.wp_device)
-        p.finger_contact = grip.contact_angle
-        p.finger_target = grip.hold_target(self.robot_spec.grip_torque, self.robot_spec.gripper_closed)
+        hold = grip.hold_target(self.robot_spec.grip_torque, self.robot_spec.gripper_closed)
+        if self.open_start:  # open, the zero action half-closed (the gripper column spans open..hold)
+            p.finger_start, p.finger_nominal = self.robot_spec.gripper_open, 0.5 * (self.robot_spec.gripper_open + hold)
+        else:  # on the material, servo target a squeeze beyond
+            p.finger_start, p.finger_nominal = grip.contact_angle, hold
         p.default_q = wp.array(self.model.joint_q.numpy()[: ix.coord_count], dtype=float, device=self.wp_device)
         return p
 
@@ -520,13 +558,14 @@ class MoveEnv:
         self.resets.launch(ep.reset, ep, self.reference.bank, self.model, p.state0, p.control, nominal,
                            sample=sample)
         p.reset(ep.reset, exact_mass=self.config.reset.mass_constants == "exact")
+        start = self._episode_start
         if self.robot_count == 1:
-            wp.launch(clear_masked, dim=self.num_envs, device=self.wp_device, inputs=[ep.reset], outputs=[
+            wp.launch(clear_masked, dim=self.num_envs, device=self.wp_device, inputs=[ep.reset, *start], outputs=[
                 ep, self.rewards.track_sum, self.rewards.episode_sums, self.act.prev_actions, self.act.actions,
                 self.gripper_contact, self.act.base_twist])
             return
         for k, (a, stage) in enumerate(zip(self.acts, self.rewards.stages, strict=True)):
-            wp.launch(clear_masked, dim=self.num_envs, device=self.wp_device, inputs=[ep.reset], outputs=[
+            wp.launch(clear_masked, dim=self.num_envs, device=self.wp_device, inputs=[ep.reset, *start], outputs=[
                 ep, stage.track_sum, stage.episode_sums, a.prev_actions, a.actions, self.robot_gripper_contact[k],
                 a.base_twist])
         self._combine_contact()

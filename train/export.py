@@ -50,7 +50,7 @@ def robot_constants(env_cfg) -> dict:
             raise ValueError(f"no position actuator found for joints {missing}")
         nominal = np.asarray(r.home, dtype=np.float32).astype(np.float64)  # as the simulation holds it
         nominal[list(r.arm_motors)] = env.resets.ik_init.numpy()[0]
-        nominal[r.gripper_motor] = env.resets.pose.finger_target  # the finger holds the grasp with a squeeze
+        nominal[r.gripper_motor] = env.resets.pose.finger_nominal  # the finger's zero-action target
         return {
             "joints": joints, "arm_motors": list(r.arm_motors), "gripper_motor": r.gripper_motor,
             "observed_joints": len(r.observed_motors), "actions": list(r.action_names(env_cfg.mode)),
@@ -58,6 +58,7 @@ def robot_constants(env_cfg) -> dict:
             "lower": env.act.amap.motor_lower.numpy().tolist(), "upper": env.act.amap.motor_upper.numpy().tolist(),
             "nominal": nominal.tolist(), "home_pose": spec.home_pose(), "gripper_closed": spec.gripper_closed,
             "gripper_open": spec.gripper_open, "stand_height": spec.stand_height,
+            "action_scale": [float(v) for v in env.action_scale()],
             "base_height_range": list(spec.base_height_range), "sim_dt": env.sim_dt, "substeps": env.substeps,
         }
     finally:
@@ -110,6 +111,12 @@ def policy_metadata(env_cfg, data: dict, robot: dict | None = None) -> dict:
         },
         "gripper": {"closed": robot["gripper_closed"], "open": robot["gripper_open"],
                     "note": f"observation[{policy_dim(J) - 2}] = (q_gripper - closed) / (open - closed)"},
+        "start": {"mode": env_cfg.reset.start,
+                  "note": "grasped: episodes start with the jaw on the grasp and the gripper closed on it (the nominal "
+                          "above); open: the arm starts `standoff` m back from the grasp along its approach with the "
+                          "gripper open, its nominal target half-closed and its action spanning open (-1) to the "
+                          "holding squeeze (+1)",
+                  **({"standoff": env_cfg.reset.standoff} if env_cfg.reset.start == "open" else {})},
         "robot_count": R,
         "observation": {"dim": R * policy_dim(J), "layout": observation_layout(J), "critic_dim": R * critic_dim(J),
                         **({"note": f"{R} robots: robot r's block is columns [r * {policy_dim(J)}, (r + 1) * "
@@ -121,7 +128,7 @@ def policy_metadata(env_cfg, data: dict, robot: dict | None = None) -> dict:
                           f"{len(robot['actions'])}), each laid out as `layout`"} if R > 1 else {}),
             "layout": _action_layout(sd, robot),
             "clip": env_cfg.action.clip,
-            "scale": list(env_cfg.action.scale(env_cfg.mode)),
+            "scale": robot["action_scale"],
             "processing": "target = nominal + scale * clip(action, -clip, clip); the nominal is the grasp pose "
                           "at the episode's start (legs home, arm at its grasp configuration, gripper closed); "
                           "base velocities are scale * clip(action)",
