@@ -117,3 +117,14 @@ def test_open_start_refuses_what_it_does_not_support(open_env):
     with pytest.raises(ValueError, match="one robot per world"):
         MoveEnv(EnvConfig(num_envs=2, device="cpu", object="coffee_table", reset=OPEN,
                           chain="per_robot", demos="two-arm-symmetric"))
+
+
+def test_exported_metadata_states_the_start_and_the_gripper_scale_the_env_applies(open_env):
+    from robotmover.train.export import policy_metadata
+
+    meta = policy_metadata(EnvConfig(num_envs=2, device="cpu", reset=OPEN), {"iteration": 0})
+    col = open_env.robot.motor_action("sd")[open_env.robot.gripper_motor]
+    assert meta["start"]["mode"] == "open" and meta["start"]["standoff"] == OPEN.standoff
+    assert meta["action"]["scale"][col] == pytest.approx(open_env.action_scale()[col])
+    assert meta["action"]["scale"][col] != EnvConfig().action.sd_scale[col]
+    assert meta["nominal_pose"]["arm_f1x"] == pytest.approx(float(open_env.act.nominal.numpy()[0, open_env.robot.gripper_motor]))
