@@ -15,6 +15,9 @@ Critic = policy (P = 9 + 2J + 2 columns) plus:
   [P:P+4]         object target orientation, global quaternion (x, y, z, w)
   [P+4:P+8]       object orientation, global quaternion
   [P+8:P+14]      object linear and angular velocity, world frame
+  [P+14:P+14+3S]  only with ``EnvConfig.critic_chain``: the reference chain's S segment directions
+                  (unit, object-plane frame, object side first), what RobotMover's chain term is
+                  measured against
 """
 
 from __future__ import annotations
@@ -26,8 +29,8 @@ from .geometry import heading_of, to_plane
 from .reference import ReferenceFrame
 from .state import WorldState, body_pose, body_twist
 
-__all__ = ["Observation", "ObservationLayout", "critic_dim", "observation_layout", "pack_observations", "policy_dim",
-           "target_velocity"]
+__all__ = ["Observation", "ObservationLayout", "critic_dim", "observation_layout", "pack_critic_chain",
+           "pack_observations", "policy_dim", "target_velocity"]
 
 _HEAD = 9  # target velocity (3) and base twist (6)
 _CRITIC_EXTRA = 14  # target and object orientation (4 + 4), object twist (6)
@@ -38,8 +41,9 @@ def policy_dim(joint_count: int) -> int:
     return _HEAD + 2 * joint_count + 2
 
 
-def critic_dim(joint_count: int) -> int:
-    return policy_dim(joint_count) + _CRITIC_EXTRA
+def critic_dim(joint_count: int, chain_segments: int = 0) -> int:
+    """Critic observation width; ``chain_segments``: reference chain segments appended (critic_chain)."""
+    return policy_dim(joint_count) + _CRITIC_EXTRA + 3 * chain_segments
 
 
 def observation_layout(joint_count: int) -> list[list]:
@@ -143,6 +147,21 @@ def pack_observations(
         critic[world, P + 8 + i] = vo[i]
 
 
+@wp.kernel(enable_backward=False)
+def pack_critic_chain(
+    ref_dirs: wp.array2d[wp.vec3],  # [world_count, segment_count] reference chain, object-plane frame
+    first: int,  # the critic column the directions start at
+    # output
+    critic: wp.array2d[float],  # [world_count, critic_dim]
+):
+    """Append the reference chain's segment directions to the critic rows (launch dim world_count)."""
+    world = wp.tid()
+    for i in range(ref_dirs.shape[1]):
+        d = ref_dirs[world, i]
+        for k in range(3):
+            critic[world, first + 3 * i + k] = d[k]
+
+
 class Observation:
     """The observation stage: the target velocity (or a user command) and two sets of policy and
     critic rows that alternate, so the observation a caller holds survives the next step (rsl-rl
@@ -151,16 +170,18 @@ class Observation:
 
     Args:
         world_count: worlds; ``layout`` the observed joints and the gripper's scale.
+        chain_segments: reference chain segments appended to the critic (``EnvConfig.critic_chain``), 0: none.
     """
 
-    def __init__(self, world_count: int, layout: ObservationLayout, device):
+    def __init__(self, world_count: int, layout: ObservationLayout, device, chain_segments: int = 0):
         W = world_count
         J = layout.joint_coord.shape[0]
         z = lambda shape, dtype=float: wp.zeros(shape, dtype=dtype, device=device)  # noqa: E731
         self.layout, self.device, self.world_count = layout, device, W
+        self.chain_segments, self.chain_first = int(chain_segments), critic_dim(J)
         self.target, self.command, self.use_command = z(W, wp.vec3), z(W, wp.vec3), z(W, wp.int32)
         self.policy = [z((W, policy_dim(J))), z((W, policy_dim(J)))]
-        self.critic = [z((W, critic_dim(J))), z((W, critic_dim(J)))]
+        self.critic = [z((W, critic_dim(J, chain_segments))), z((W, critic_dim(J, chain_segments)))]
 
     def launch(self, state: WorldState, ref: ReferenceFrame, gripper_contact, into: int):
         """Observations into buffer set ``into`` (0 or 1)."""
@@ -169,6 +190,12 @@ class Observation:
         wp.launch(pack_observations, dim=self.world_count, device=self.device,
                   inputs=[state, self.layout, self.target, ref.obj_quat, gripper_contact],
                   outputs=[self.policy[into], self.critic[into]])
+        if self.chain_segments:
+            if ref.dirs.shape[1] != self.chain_segments:
+                raise ValueError(f"the critic holds {self.chain_segments} chain segments, the reference has "
+                                 f"{ref.dirs.shape[1]}")
+            wp.launch(pack_critic_chain, dim=self.world_count, device=self.device,
+                      inputs=[ref.dirs, self.chain_first], outputs=[self.critic[into]])
 
     def set_command(self, velocity, mask: np.ndarray):
         """Drive the masked worlds with a user target velocity (``None``: back to the clip)."""

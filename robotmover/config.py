@@ -411,6 +411,11 @@ class EnvConfig:
     """Policy period [s] (20 Hz)."""
     cuda_graph: bool = True
     """Capture the step in a CUDA graph on GPU (always eager on CPU)."""
+    critic_chain: bool = False
+    """Append the reference chain's segment directions (3 per segment, object-plane frame) to the
+    critic's observation. RobotMover's chain term moves with the demonstrator's arm, which the
+    paper's critic (object state and target) does not see, so its part of the return enters the
+    advantages as noise; off by default (the paper's critic), a lever to measure."""
     reward: RewardConfig = field(default_factory=RewardConfig)
     action: ActionConfig = field(default_factory=ActionConfig)
     reset: ResetConfig = field(default_factory=ResetConfig)

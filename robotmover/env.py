@@ -436,7 +436,8 @@ class MoveEnv:
         layout.joint_dof = self._i32([r.motor_dof[k] for k in r.observed_motors])
         layout.gripper_coord = r.motor_coord[r.gripper_motor]
         layout.gripper_closed, layout.gripper_open = s.gripper_closed, s.gripper_open
-        return Observation(self.num_envs, layout, self.wp_device)
+        segments = self.references[slot].bank.chain_dirs.shape[1] if self.config.critic_chain else 0
+        return Observation(self.num_envs, layout, self.wp_device, chain_segments=segments)
 
     def _make_observations(self):
         """One observation stage per robot; with two robots each writes its block of columns of the
@@ -572,12 +573,13 @@ class MoveEnv:
 
     def _observe(self, into: int):
         """Observations into buffer set ``into`` (0 or 1), from the reference at each world's frame."""
-        self.reference.launch(self.episode.ep.clip, self.episode.ep.frame, self.resets.placement.align)
+        for ref in self.references:  # (two robots: each robot's chain; the object's is the same in each)
+            ref.launch(self.episode.ep.clip, self.episode.ep.frame, self.resets.placement.align)
         if self.robot_count == 1:
             self.observation.launch(self.world, self.reference.frame, self.gripper_contact, into)
             return
-        for k, o in enumerate(self.observations):
-            o.launch(self.world_views[k], self.reference.frame, self.robot_gripper_contact[k], into)
+        for k, o in enumerate(self.observations):  # the object's reference is every robot's; the chain robot k's
+            o.launch(self.world_views[k], self.references[k].frame, self.robot_gripper_contact[k], into)
 
     def _capture(self):
         """One graph per observation buffer set; step() alternates them."""

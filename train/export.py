@@ -59,6 +59,7 @@ def robot_constants(env_cfg) -> dict:
             "nominal": nominal.tolist(), "home_pose": spec.home_pose(), "gripper_closed": spec.gripper_closed,
             "gripper_open": spec.gripper_open, "stand_height": spec.stand_height,
             "action_scale": [float(v) for v in env.action_scale()],
+            "critic_chain_segments": env.observation.chain_segments,
             "base_height_range": list(spec.base_height_range), "sim_dt": env.sim_dt, "substeps": env.substeps,
         }
     finally:
@@ -118,7 +119,7 @@ def policy_metadata(env_cfg, data: dict, robot: dict | None = None) -> dict:
                           "holding squeeze (+1)",
                   **({"standoff": env_cfg.reset.standoff} if env_cfg.reset.start == "open" else {})},
         "robot_count": R,
-        "observation": {"dim": R * policy_dim(J), "layout": observation_layout(J), "critic_dim": R * critic_dim(J),
+        "observation": {"dim": R * policy_dim(J), "layout": observation_layout(J), "critic_dim": R * critic_dim(J, robot["critic_chain_segments"]),
                         **({"note": f"{R} robots: robot r's block is columns [r * {policy_dim(J)}, (r + 1) * "
                                     f"{policy_dim(J)}), each laid out as `layout`"} if R > 1 else {})},
         "joints": list(joints),
