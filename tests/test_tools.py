@@ -103,3 +103,35 @@ def test_solver_sweep_applies_each_setting_and_reports_the_physics_checks(tmp_pa
     assert row["drag"]["commanded_speed"] == 0.25 and row["drag"]["chair_speed_mean"] > 0.0
     assert row["scripted"]["episodes"] == 1 and sum(row["scripted"]["ended_by"].values()) >= 1
     assert "throughput" not in row
+
+
+def test_critic_probe_returns_and_fit(tmp_path):
+    import numpy as np
+    import pytest
+
+    cp = _load("critic_probe")
+    rng = np.random.default_rng()
+    r = rng.normal(size=(7, 3))
+    d = (rng.uniform(size=(7, 3)) < 0.3).astype(np.float64)
+    want = np.zeros_like(r)
+    for w in range(3):  # the plain loop, per world
+        g = 0.0
+        for t in range(6, -1, -1):
+            g = r[t, w] + 0.9 * (1.0 - d[t, w]) * g
+            want[t, w] = g
+    np.testing.assert_allclose(cp.returns(r, d, 0.9), want)
+    # a target the features determine is fitted; noise is not
+    x = rng.normal(size=(400, 3))
+    y = x[:, 0] - 2.0 * x[:, 1] ** 2
+    assert cp.fit_r2(x[:200], y[:200], x[200:], y[200:], seeds=(0,), epochs=300) > 0.8
+    assert cp.fit_r2(x[:200], rng.normal(size=200), x[200:], rng.normal(size=200), seeds=(0,), epochs=50) < 0.2
+    ckpt = ROOT / "docs/results/h200-2026-12-16/chair-sd-rm-s1/policy.pt"
+    with pytest.raises(ValueError, match="horizon"):
+        cp.probe(ckpt, worlds=2, steps=10, horizon=10)
+    out = tmp_path / "c.json"
+    assert cp.main(["--checkpoint", str(ckpt), "--worlds", "2", "--steps", "12", "--horizon", "4", "--epochs", "3",
+                    "--json", str(out)]) == 0
+    res = json.loads(out.read_text())
+    assert res["chain_columns"] == 15 and set(res["methods"]) == {"robotmover", "rl"}
+    assert all({"r2_return_critic", "r2_return_critic_chain", "r2_reward_critic", "r2_reward_critic_chain",
+                "return_mean"} <= set(m) for m in res["methods"].values())
