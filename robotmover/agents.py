@@ -121,8 +121,8 @@ class ScriptedAgent:
         """Open start: the arm servoed (the IK's angles plus an integral term that takes out the PD's
         sag under gravity, which would land the open jaw on the material's edge) to the standoff pose
         for ``reach_after`` steps, then onto the grasp; the gripper open until ``close_after``, then
-        closing over ``close_steps``, from when the arm's target is the grasp's IK angles alone (the grasped start's zero
-        arm action); the base waits for the contact."""
+        closing over ``close_steps``, from when the arm's target is the grasp's IK angles alone (the
+        grasped start's zero arm action); the base waits for the contact."""
         import torch
         import warp as wp
 

@@ -384,8 +384,11 @@ class MoveEnv:
         q, err = nominal_grasp(arm, self._ik_params(60), first_guess=self.robot_spec.ik_seed,
                                base_height=self.robot_spec.stand_height, object_pos=obj_pos, device=self.wp_device)
         if err > 0.01:
-            raise ValueError(f"the arm cannot reach the {self.object_spec.name}'s grasp at reach {reach} m "
-                             f"(best IK error {err:.3f} m); change reset.reach")
+            rc = self.config.reset
+            where = (f"start {rc.standoff} m short of the {self.object_spec.name}'s grasp and {rc.clearance} m off it"
+                     if self.open_start else f"reach the {self.object_spec.name}'s grasp")
+            raise ValueError(f"the arm cannot {where} at reach {reach} m (best IK error {err:.3f} m); change reset.reach"
+                             + (", reset.standoff or reset.clearance" if self.open_start else ""))
         return q
 
     def _reset_pose(self, slot: int = 0):

@@ -114,6 +114,8 @@ def test_open_start_refuses_what_it_does_not_support(open_env):
     for name in ("teleop_root", "teleop_root_arm"):
         with pytest.raises(ValueError, match="made grasp"):
             make_agent(name, open_env)
+    with pytest.raises(ValueError, match="cannot start 0.25 m short"):
+        MoveEnv(EnvConfig(num_envs=1, device="cpu", reset=dataclasses.replace(OPEN, standoff=0.25)))
     with pytest.raises(ValueError, match="one robot per world"):
         MoveEnv(EnvConfig(num_envs=2, device="cpu", object="coffee_table", reset=OPEN,
                           chain="per_robot", demos="two-arm-symmetric"))
