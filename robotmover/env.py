@@ -221,10 +221,12 @@ class MoveEnv:
         cfg, r = self.config, self.robots[slot]
         scale = list(cfg.action.scale(cfg.mode))
         if self.open_start:
-            grip = self.index.grip
-            hold = grip.hold_target(self.robot_spec.grip_torque, self.robot_spec.gripper_closed)
-            scale[r.motor_action(cfg.mode)[r.gripper_motor]] = 0.5 * (hold - self.robot_spec.gripper_open)
+            scale[r.motor_action(cfg.mode)[r.gripper_motor]] = 0.5 * (self._finger_hold() - self.robot_spec.gripper_open)
         return tuple(scale)
+
+    def _finger_hold(self) -> float:
+        """The finger's servo target while holding: the grip torque's squeeze beyond the material [rad]."""
+        return self.index.grip.hold_target(self.robot_spec.grip_torque, self.robot_spec.gripper_closed)
 
     def _contact_shapes(self):
         from robotmover.kernels.contact import ContactShapes
@@ -402,7 +404,7 @@ class MoveEnv:
             ix.object.coord
         p.motor_coord, p.arm_motor, p.gripper_motor = self._i32(r.motor_coord), self._i32(r.arm_motors), r.gripper_motor
         p.home = wp.array(np.asarray(r.home, dtype=np.float32), dtype=float, device=self.wp_device)
-        hold = grip.hold_target(self.robot_spec.grip_torque, self.robot_spec.gripper_closed)
+        hold = self._finger_hold()
         if self.open_start:  # open, the zero action half-closed (the gripper column spans open..hold)
             p.finger_start, p.finger_nominal = self.robot_spec.gripper_open, 0.5 * (self.robot_spec.gripper_open + hold)
         else:  # on the material, servo target a squeeze beyond

@@ -72,7 +72,6 @@ def probe(checkpoint, *, worlds: int = 32, steps: int = 400, horizon: int = 150,
     import torch
 
     from robotmover.env import MoveEnv
-    from robotmover.kernels.obs import critic_dim
     from robotmover.kernels.reward import TERMS
     from robotmover.train.checkpoint import config_from_dict, env_config_of, load_checkpoint, policy_for
 
@@ -87,8 +86,7 @@ def probe(checkpoint, *, worlds: int = 32, steps: int = 400, horizon: int = 150,
                             for n in TERMS]) for m in methods}
     env = MoveEnv(cfg)
     try:
-        J = len(env.robot.observed_motors)
-        plain = critic_dim(J)
+        plain = env.observation.chain_first  # the default critic's width: the chain's columns follow
         actor = policy_for(env, data)  # the actor reads the policy group only: the critic's width does not matter
         obs = env.get_observations()
         crit, terms, done, left = [], [], [], []

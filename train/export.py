@@ -119,7 +119,8 @@ def policy_metadata(env_cfg, data: dict, robot: dict | None = None) -> dict:
                           "holding squeeze (+1)",
                   **({"standoff": env_cfg.reset.standoff} if env_cfg.reset.start == "open" else {})},
         "robot_count": R,
-        "observation": {"dim": R * policy_dim(J), "layout": observation_layout(J), "critic_dim": R * critic_dim(J, robot["critic_chain_segments"]),
+        "observation": {"dim": R * policy_dim(J), "layout": observation_layout(J),
+                        "critic_dim": R * critic_dim(J, robot["critic_chain_segments"]),
                         **({"note": f"{R} robots: robot r's block is columns [r * {policy_dim(J)}, (r + 1) * "
                                     f"{policy_dim(J)}), each laid out as `layout`"} if R > 1 else {})},
         "joints": list(joints),
