@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import pathlib
+import time
 
 import numpy as np
 import pytest
@@ -12,6 +13,7 @@ import torch
 
 from robotmover.cli import main
 from robotmover.config import EnvConfig
+from robotmover.errors import ConfigError
 from robotmover.train.checkpoint import CheckpointError, Run, load_checkpoint
 from robotmover.train.config import PPOConfig, TrainConfig
 from robotmover.train.runner import train
@@ -92,6 +94,16 @@ def test_time_budget_checkpoints_and_stops(tmp_path):
     rows = run.read_progress()
     assert len(rows) == 1 and run.latest.is_file()
     assert load_checkpoint(run.latest)["iteration"] == 0
+
+
+def test_stop_by_is_a_wall_clock_end_that_the_build_counts_against(tmp_path):
+    # a deadline that has passed by the time the worlds are built: one iteration, checkpointed
+    # (--max-minutes would only start counting there and run on)
+    run = train(_cfg(tmp_path, iterations=50), stop_by=time.time() + 0.5, log=lambda line: None)
+    rows = run.read_progress()
+    assert len(rows) == 1 and load_checkpoint(run.latest)["iteration"] == 0
+    with pytest.raises(ConfigError, match="stop_by .*must be a future wall-clock time"):
+        train(_cfg(tmp_path / "b", iterations=5), stop_by=time.time() - 1, log=lambda line: None)
 
 
 def test_missing_and_corrupt_checkpoints_fail_clearly(tmp_path, trained):
@@ -334,8 +346,6 @@ def test_progress_csv_tolerates_a_torn_row_and_is_trimmed_to_the_checkpoint(tmp_
 
 def test_resume_checks_iterations_and_refuses_changes(trained, capsys):
     """--iterations on resume is the new total and may not undercut the run; run-defining flags are refused."""
-    from robotmover.errors import ConfigError
-
     before = {p.name: p.stat().st_mtime_ns for p in trained.dir.rglob("*") if p.is_file()}
     with pytest.raises(ConfigError, match="below the 3 iterations"):
         train(None, resume=str(trained.dir), iterations=2, log=lambda line: None)

@@ -7,6 +7,7 @@
 #   RESUME=1 RUNS="rm-kl01||;rm-kl05||" MINUTES=7 tools/gpu_train.sh   # continue runs unpacked under runs/gpu/
 #   RUNS="chair-sd-rm||;chair-sd-rlik|rl_ik|" tools/gpu_train.sh   # an empty method resumes that run
 #   EVAL=0: no evaluation (the runs go on next call); BEST_EVAL=0: evaluate latest.pt only
+#   STOP_BY=$(( $(date +%s) + 520 )): stop training by then at the latest, the kernel build included
 #
 # Each run is runs/gpu/<object>-<mode>-<method>-s<seed>; its final checkpoint is evaluated on the
 # held-out clips (10 clips x 5 seeds). Each run folder, with its train/eval logs and eval.json, is
@@ -36,7 +37,9 @@ for spec in "${specs[@]}"; do
     args=(--object "$OBJECT" --mode "$MODE" --method "$method" --num-envs "$ENVS" --iterations "$ITER"
           --run-dir "runs/gpu/$name" $flags)
   fi
-  python3 -m robotmover.cli train "${args[@]}" --max-minutes "$MINUTES" --no-eval --video-interval 0 \
+  # STOP_BY (seconds since the epoch): also stop there, the kernel build counted (a device call's hard end)
+  python3 -m robotmover.cli train "${args[@]}" --max-minutes "$MINUTES" ${STOP_BY:+--stop-by "$STOP_BY"} \
+    --no-eval --video-interval 0 \
     >"runs/gpu/$name.train.log" 2>&1 &
   pids+=($!)
 done

@@ -67,6 +67,10 @@ def register(subparsers) -> None:
                    help="with --resume: continue from this checkpoint of the run instead of its latest "
                         "(progress.csv is cut back to it; Isaac Lab's --load_run/--checkpoint habit)")
     t.add_argument("--max-minutes", type=float, default=None, help="stop (checkpointed) after this much wall time")
+    t.add_argument("--stop-by", type=float, default=None, metavar="UNIX_TIME",
+                   help="stop (checkpointed) at the first iteration boundary after this wall-clock time (seconds "
+                        "since the epoch, e.g. $(( $(date +%%s) + 540 ))): a hard end, such as a device call's, "
+                        "that the kernel build before training counts against (--max-minutes starts after it)")
     t.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override any config field, e.g. env.solver.substeps=4 or ppo.learning_rate=3e-4 "
                         "(`robotmover config` lists them)")
@@ -237,6 +241,8 @@ def _relaunch_distributed(args) -> int:
         argv += ["--device", args.device]
     if args.max_minutes is not None:
         argv += ["--max-minutes", str(args.max_minutes)]
+    if args.stop_by is not None:
+        argv += ["--stop-by", repr(args.stop_by)]
     if args.no_eval:
         argv.append("--no-eval")
     if args.video_interval is not None:
@@ -276,7 +282,7 @@ def _train(args) -> int:
 
                 recorder = VideoRecorder(interval, length=args.video_length)
             run = train(None, resume=args.resume, iterations=_at_least(args.iterations, "--iterations", 1),
-                        device=args.device, max_minutes=args.max_minutes, verbose=args.verbose,
+                        device=args.device, max_minutes=args.max_minutes, stop_by=args.stop_by, verbose=args.verbose,
                         evaluate_at_end=not args.no_eval, on_iteration=recorder, checkpoint=args.checkpoint)
         else:
             if args.checkpoint is not None:
@@ -287,8 +293,8 @@ def _train(args) -> int:
                 from .video import VideoRecorder
 
                 recorder = VideoRecorder(interval, length=args.video_length)
-            run = train(cfg, max_minutes=args.max_minutes, verbose=args.verbose, evaluate_at_end=not args.no_eval,
-                        on_iteration=recorder)
+            run = train(cfg, max_minutes=args.max_minutes, stop_by=args.stop_by, verbose=args.verbose,
+                        evaluate_at_end=not args.no_eval, on_iteration=recorder)
     finally:
         if recorder is not None:
             recorder.close()

@@ -309,7 +309,8 @@ class _Progress:
     """progress.csv, the console line, the NaN-reset rule and the time budget of one invocation."""
 
     def __init__(self, *, run: Run, cfg: TrainConfig, env, vec: RslRlEnv, main_rank: bool, world: int, log,
-                 budget_s: float | None, start_it: int, total_it: int, on_iteration=None):
+                 budget_s: float | None, start_it: int, total_it: int, on_iteration=None,
+                 stop_by: float | None = None):
         from robotmover.progress import progress
 
         self.run, self.cfg, self.env, self.vec = run, cfg, env, vec
@@ -318,6 +319,7 @@ class _Progress:
         self.bar = progress(total=total_it - start_it, desc="train", unit="it", disable=not main_rank)
         self.main_rank, self.world, self.log = main_rank, world, log
         self.budget_s, self.start_it, self.total_it = budget_s, start_it, total_it
+        self.stop_by = stop_by
         self.runner: RobotMoverRunner | None = None
         self.started = time.time()
         previous = run.read_progress() if main_rank else []
@@ -425,7 +427,9 @@ class _Progress:
 
         it = self.runner.current_learning_iteration
         self.end_of_iteration(it)
-        spent = self.budget_s is not None and time.time() - self.started > self.budget_s
+        now = time.time()
+        spent = (self.budget_s is not None and now - self.started > self.budget_s) or (
+            self.stop_by is not None and now > self.stop_by)
         if self.world > 1:  # every rank stops at the same iteration: rank 0 decides
             flag = torch.tensor([float(spent)], device=self.env.torch_device)
             torch.distributed.broadcast(flag, src=0)
@@ -517,8 +521,9 @@ def _open_new_run(cfg: TrainConfig, main_rank: bool) -> tuple[Run, bool]:
 
 
 def train(cfg: TrainConfig | None = None, *, resume: str | None = None, iterations: int | None = None,
-          device: str | None = None, max_minutes: float | None = None, verbose: bool = False,
-          evaluate_at_end: bool = True, log=None, on_iteration=None, checkpoint: str | None = None) -> Run:
+          device: str | None = None, max_minutes: float | None = None, stop_by: float | None = None,
+          verbose: bool = False, evaluate_at_end: bool = True, log=None, on_iteration=None,
+          checkpoint: str | None = None) -> Run:
     """Train a policy; returns the run. With ``resume`` (a run folder), continue that run; with
     ``checkpoint`` (one of its checkpoints, e.g. ``model_200.pt``) from that one instead of the latest:
     progress.csv is cut back to it and the later checkpoints are overwritten as training passes them.
@@ -527,7 +532,9 @@ def train(cfg: TrainConfig | None = None, *, resume: str | None = None, iteratio
     ``iterations`` (or ``cfg.iterations``) is the run's new total, ``device`` may move it to another
     device, and a ``cfg`` that differs in anything else is refused. ``max_minutes`` bounds this
     invocation's wall time: when it is spent the run is checkpointed and the function returns
-    (resume continues it), so long trainings fit limited sessions. ``on_iteration(iteration, env=...,
+    (resume continues it), so long trainings fit limited sessions; its clock starts once the worlds are
+    built and the kernels compiled. ``stop_by`` (seconds since the epoch) does the same at a wall-clock
+    time that everything counts against, the build included: the hard end of a device call. ``on_iteration(iteration, env=...,
     writer=..., run_dir=...)`` is called on rank 0 after each iteration's progress row (e.g.
     :class:`robotmover.train.video.VideoRecorder`); ``writer`` is the tensorboard writer.
 
@@ -547,6 +554,9 @@ def train(cfg: TrainConfig | None = None, *, resume: str | None = None, iteratio
         log = lambda line: None  # noqa: E731  (rank 0 speaks for all)
     if max_minutes is not None and not (math.isfinite(max_minutes) and max_minutes > 0):
         raise ConfigError(f"max_minutes (--max-minutes) must be a positive number, got {max_minutes}")
+    if stop_by is not None and not (math.isfinite(stop_by) and stop_by > time.time()):
+        raise ConfigError(f"stop_by (--stop-by) must be a future wall-clock time in seconds since the epoch, got "
+                          f"{stop_by} (now is {time.time():.0f})")
     if iterations is not None and iterations < 1:
         raise ConfigError(f"iterations (--iterations) must be at least 1, got {iterations}")
     if checkpoint is not None and resume is None:
@@ -578,7 +588,8 @@ def train(cfg: TrainConfig | None = None, *, resume: str | None = None, iteratio
         log(f"note: took over the stale lock of {RunLock.describe(lock.stale)} in {run.dir}: that process is gone")
     try:
         return _train_locked(run, cfg, resume=resume is not None, fresh=fresh, main_rank=main_rank, rank=rank,
-                             world=world, max_minutes=max_minutes, verbose=verbose, evaluate_at_end=evaluate_at_end,
+                             world=world, max_minutes=max_minutes, stop_by=stop_by, verbose=verbose,
+                             evaluate_at_end=evaluate_at_end,
                              log=log, on_iteration=on_iteration, checkpoint=checkpoint)
     except BaseException:
         if fresh and main_rank and not run.has_checkpoint() and not run.read_progress():
@@ -589,7 +600,7 @@ def train(cfg: TrainConfig | None = None, *, resume: str | None = None, iteratio
 
 
 def _train_locked(run: Run, cfg: TrainConfig, *, resume: bool, fresh: bool, main_rank: bool, rank: int, world: int,
-                  max_minutes, verbose: bool, evaluate_at_end: bool, log, on_iteration=None,
+                  max_minutes, verbose: bool, evaluate_at_end: bool, log, on_iteration=None, stop_by=None,
                   checkpoint: str | None = None) -> Run:
     import torch
 
@@ -646,7 +657,7 @@ def _train_locked(run: Run, cfg: TrainConfig, *, resume: bool, fresh: bool, main
     try:
         vec = RslRlEnv(env, cfg.ppo.num_steps_per_env)
         progress = _Progress(run=run, cfg=cfg, env=env, vec=vec, main_rank=main_rank, world=world, log=log,
-                             budget_s=None if max_minutes is None else max_minutes * 60.0,
+                             budget_s=None if max_minutes is None else max_minutes * 60.0, stop_by=stop_by,
                              start_it=start_iteration, total_it=cfg.iterations, on_iteration=on_iteration)
         sink = progress.scalar
         runner = make_runner(vec, cfg.ppo, log_dir=str(run.dir), device=str(env.torch_device), quiet=not verbose,
@@ -665,7 +676,9 @@ def _train_locked(run: Run, cfg: TrainConfig, *, resume: bool, fresh: bool, main
                 runner.learn(num_learning_iterations=cfg.iterations - runner.current_learning_iteration)
             progress.end_of_iteration(runner.current_learning_iteration)
         except _Stop:
-            log(f"time budget of {max_minutes} min spent at iteration {runner.current_learning_iteration + 1}; "
+            budget = " / ".join(([f"{max_minutes} min"] if max_minutes is not None else [])
+                                + ([f"--stop-by {stop_by:.0f}"] if stop_by is not None else []))
+            log(f"time budget of {budget} spent at iteration {runner.current_learning_iteration + 1}; "
                 f"checkpointed, continue with --resume {run.dir}")
             return run
         finally:

@@ -1,0 +1,125 @@
+#!/usr/bin/env python3
+"""Build Warp's CUDA kernel cache ahead of time, on a machine without a GPU, for a device machine.
+
+    python tools/warp_aot_cache.py --arch 90 --out scratch/warpcache            # chair SD and FD, both starts
+    python tools/warp_aot_cache.py --arch 90 --set reset.start=open --methods robotmover,rl --modes sd
+
+A fresh device machine compiles every Warp and MuJoCo-Warp kernel of a training run before its first
+step: ~200 s of a 10-minute device call (`docs/measurements.md`, "Kernel cache across machines").
+Warp names each compiled module by a hash of its source and options, not of the device, and NVRTC
+(inside Warp's library) compiles CUDA code without a GPU or a driver. So this tool builds the same
+environments on the CPU (which creates every module the run uses, with the sizes the run uses), then
+compiles each loaded module for the given CUDA architecture(s) (`wp.compile_aot_module`) into a
+cache laid out as the device's `$WARP_CACHE_PATH` (`warpcache/<warp version>/wp_<module>_<hash>/`),
+and packs it as `<out>/warpcache.tgz.partNN` (15 MiB parts, what a device call carries), which
+`tools/gpu_setup.sh` restores to `/tmp/warpcache` on the device.
+
+What it cannot cover, compiled on the device as before: kernels that only a CUDA run creates
+(MuJoCo-Warp's conditional-graph and tile variants with a CUDA block size). `gpu_setup.sh`'s
+`ready in` line and each run's `ready in ... s` tell how much was left to compile.
+Cubins (not PTX) are written: the device picks cubins when its driver is at least as new as Warp's
+CUDA toolkit (the H100/H200 machines are), and PTX otherwise, which this cache then does not serve.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import pathlib
+import subprocess
+import sys
+import tempfile
+import time
+
+
+def _parse(argv):
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--arch", default="90", help="CUDA architectures, comma-separated (90: H100 / H200)")
+    p.add_argument("--out", default="scratch/warpcache", help="folder for warpcache.tgz.partNN")
+    p.add_argument("--objects", default="chair")
+    p.add_argument("--modes", default="sd,fd")
+    p.add_argument("--methods", default="robotmover,rl", help="reward methods to build (their kernels differ)")
+    p.add_argument("--starts", default="grasped,open", help="reset starts to build")
+    p.add_argument("--worlds", type=int, default=4, help="worlds of each CPU env (kernels do not depend on it)")
+    p.add_argument("--steps", type=int, default=3, help="env steps of each CPU env (touches every step kernel)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="EnvConfig override")
+    p.add_argument("--part-size", default="15M")
+    args = p.parse_args(argv)
+    args.arch = [int(a) for a in args.arch.split(",") if a]
+    if not args.arch:
+        p.error("--arch needs at least one CUDA architecture, e.g. 90")
+    return args
+
+
+def _touch_modules(args, log):
+    """Build and step every configured env on the CPU, so that every module they use is created."""
+    import torch
+
+    from robotmover.config import EnvConfig, RewardConfig, ResetConfig, override
+    from robotmover.env import MoveEnv
+
+    for obj in args.objects.split(","):
+        for mode in args.modes.split(","):
+            for method in args.methods.split(","):
+                for start in args.starts.split(","):
+                    cfg = EnvConfig(object=obj, mode=mode, reward=RewardConfig(method=method),
+                                    reset=ResetConfig(start=start), num_envs=args.worlds, device="cpu")
+                    cfg = override(cfg, args.set)
+                    t0 = time.time()
+                    env = MoveEnv(cfg)
+                    env.reset()
+                    for _ in range(args.steps):
+                        env.step(torch.zeros(args.worlds, env.num_actions))
+                    log(f"  {obj} {mode} {method} {start}: built and stepped in {time.time() - t0:.1f} s")
+                    del env
+
+
+def compile_loaded_modules(root: pathlib.Path, archs, log) -> tuple[int, int]:
+    """compile_aot_module every loaded Warp module with kernels into ``root`` (a kernel cache dir)."""
+    import warp as wp
+    from warp._src import context
+
+    done = skipped = 0
+    for name, module in list(context.user_modules.items()):
+        if not module.kernels or not module.execs:  # only what the CPU run loaded: a module that is
+            continue                                 # defined but never launched (Newton's soft contacts: 1 MB of CUDA) is not needed
+        module_dir = root / module.get_module_identifier()
+        try:
+            wp.compile_aot_module(module, arch=archs, module_dir=module_dir)
+            done += 1
+        except Exception as exc:  # a module with only generic kernels and no overloads, etc.
+            skipped += 1
+            log(f"  skipped {name}: {type(exc).__name__}: {str(exc).splitlines()[0][:120]}")
+    return done, skipped
+
+
+def main(argv=None) -> int:
+    args = _parse(argv)
+    log = lambda msg: print(msg, flush=True)  # noqa: E731
+    import warp as wp
+
+    from robotmover.runtime import init_warp
+
+    init_warp("cpu")
+    stage = pathlib.Path(tempfile.mkdtemp(prefix="warp-aot-"))
+    root = stage / "warpcache" / wp.config.version
+    log(f"building the envs on the CPU ({args.objects} x {args.modes} x {args.methods} x {args.starts})")
+    _touch_modules(args, log)
+    t0 = time.time()
+    log(f"compiling the loaded modules for sm_{args.arch} into {root}")
+    done, skipped = compile_loaded_modules(root, args.arch, log)
+    log(f"compiled {done} modules ({skipped} skipped) in {time.time() - t0:.1f} s")
+    out = pathlib.Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    for old in out.glob("warpcache.tgz.part*"):
+        old.unlink()
+    tgz = stage / "warpcache.tgz"
+    subprocess.run(["tar", "-czf", str(tgz), "-C", str(stage), "warpcache"], check=True)
+    subprocess.run(["split", "-b", args.part_size, "-d", str(tgz), str(out / "warpcache.tgz.part")], check=True)
+    size = sum(p.stat().st_size for p in out.glob("warpcache.tgz.part*"))
+    log(f"wrote {out}/warpcache.tgz.part* ({size / 2**20:.1f} MiB) for tools/gpu_setup.sh")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
