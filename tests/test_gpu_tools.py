@@ -27,3 +27,64 @@ def test_bundle_split_keeps_the_bytes_in_order(tmp_path):
     assert [p.parent.name for p in parts] == [f"b{i + 1}" for i in range(len(parts))]
     assert b"".join(p.read_bytes() for p in parts) == halves[0] + halves[1]
     assert not (tmp_path / "b9").exists()
+
+
+def test_bundle_trim_drops_what_training_never_imports_and_keeps_the_rest(tmp_path):
+    site = tmp_path / "site"
+    keep = ["warp/bin/warp.so", "mujoco/__init__.py", "mujoco/experimental/dear_imgui/x.py", "newton/_src/sim/a.py"]
+    drop = ["mujoco/experimental/studio/app.py", "mujoco/_render_filament.cpython-312-x86_64-linux-gnu.so",
+            "newton/examples/robot.py", "mujoco/batch_test.py"]
+    rng = np.random.default_rng()
+    for rel in keep + drop:
+        (site / rel).parent.mkdir(parents=True, exist_ok=True)
+        (site / rel).write_bytes(rng.integers(0, 256, 2000, dtype=np.uint8).tobytes())
+    archive = subprocess.run(f"tar -C {site} -cf - . | xz -1", shell=True, check=True, capture_output=True).stdout
+    for sub, name, data in (("p1", "part.00", archive[:3000]), ("p2", "part.01", archive[3000:])):
+        (tmp_path / sub).mkdir()
+        (tmp_path / sub / name).write_bytes(data)
+    subprocess.run(["bash", str(ROOT / "tools/gpu_bundle_split.sh"), str(tmp_path), "8K"], check=True,
+                   capture_output=True, env={**os.environ, "LC_ALL": "C", "TRIM": "1"})
+    out = tmp_path / "out"
+    out.mkdir()
+    subprocess.run(f"cat {tmp_path}/b*/part.* | tar -xJ -C {out}", shell=True, check=True)
+    for rel in keep:
+        assert (out / rel).read_bytes() == (site / rel).read_bytes(), rel
+    for rel in drop:
+        assert not (out / rel).exists(), rel
+
+
+def test_aot_cache_writes_cubins_where_a_cuda_load_looks_and_skips_unlaunched_modules(tmp_path):
+    """tools/warp_aot_cache.py: the CUDA binary of a module loaded on the CPU, named as Module.load names it."""
+    import importlib.util
+    import sys
+
+    import warp as wp
+
+    spec = importlib.util.spec_from_file_location("warp_aot_cache", ROOT / "tools/warp_aot_cache.py")
+    aot = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(aot)
+    # two fresh modules (random constants, so nothing cached can answer): one launched, one only defined
+    scale = float(np.random.default_rng().uniform(1.0, 2.0))
+    src = tmp_path / "aotmods.py"
+    src.write_text(
+        "import warp as wp\n"
+        f"@wp.kernel\ndef launched(a: wp.array(dtype=float)):\n    a[wp.tid()] = a[wp.tid()] * {scale!r}\n")
+    (tmp_path / "aotidle.py").write_text(
+        "import warp as wp\n@wp.kernel\ndef idle(a: wp.array(dtype=float)):\n    a[wp.tid()] = 2.0\n")
+    sys.path.insert(0, str(tmp_path))
+    try:
+        import aotidle
+        import aotmods
+    finally:
+        sys.path.remove(str(tmp_path))
+    a = wp.ones(4, dtype=float, device="cpu")
+    wp.launch(aotmods.launched, dim=4, inputs=[a], device="cpu")
+    assert np.allclose(a.numpy(), scale)
+    launched, idle = wp.get_module(aotmods.__name__), wp.get_module(aotidle.__name__)
+    done, skipped = aot.compile_loaded_modules(tmp_path / "cache", [90], print, modules=[launched, idle])
+    assert (done, skipped) == (1, 0)
+    ident = launched.get_module_identifier()  # the name Module.load gives the cache folder and files
+    folder = tmp_path / "cache" / ident
+    assert (folder / f"{ident}.sm90.cubin").stat().st_size > 0
+    assert (folder / f"{ident}.meta").is_file()
+    assert not (tmp_path / "cache" / idle.get_module_identifier()).exists()

@@ -3,13 +3,31 @@
 # that each travel in one device call beside the tracked tree: a call carries at most 64 MiB in all,
 # the tracked tree is ~17 MiB and the last call also carries the ~21 MiB Warp kernel cache.
 #   tools/gpu_bundle_split.sh [.gpu-bundle] [45M]   ->  b1/part.00 b2/part.01 b3/part.02 (same bytes)
+#   TRIM=1 tools/gpu_bundle_split.sh .gpu-bundle 47M  ->  b1, b2 only: first repacks the bundle without what a
+#       training run never imports (MuJoCo's Studio GUI and Filament renderer, Newton's examples, test files),
+#       ~15 MiB less, so that two calls carry it (b1 + tree, b2 + tree + kernel cache, each under 64 MiB)
 set -euo pipefail
 dir=${1:-.gpu-bundle}; size=${2:-45M}
 cd "$dir"
 tmp=$(mktemp -d .split.XXXX)
-cat p1/part.* p2/part.* | split -b "$size" -d -a 2 - "$tmp/part."
+src=(p1/part.* p2/part.*)
+if [[ ${TRIM:-0} == 1 ]]; then
+  mkdir "$tmp/site"
+  cat "${src[@]}" | tar -xJ -C "$tmp/site"
+  rm -rf "$tmp"/site/mujoco/experimental/studio "$tmp"/site/mujoco/_render_filament.*.so "$tmp"/site/newton/examples
+  find "$tmp/site" -name '*_test.py' -delete
+  tar -C "$tmp/site" -cf - . | xz -9 -T0 >"$tmp/trimmed.tar.xz"
+  rm -rf "$tmp/site"
+  src=("$tmp/trimmed.tar.xz")
+fi
+cat "${src[@]}" | split -b "$size" -d -a 2 - "$tmp/part."
+rm -f "$tmp/trimmed.tar.xz"
 rm -rf b[0-9]*
 i=1; for f in "$tmp"/part.*; do mkdir -p "b$i"; mv "$f" "b$i/"; i=$((i + 1)); done
 rmdir "$tmp"
-[[ $(cat p1/part.* p2/part.* | md5sum) == $(cat b*/part.* | md5sum) ]] || { echo "split differs" >&2; exit 1; }
+if [[ ${TRIM:-0} == 1 ]]; then  # the trimmed archive must unpack
+  cat b*/part.* | xz -t || { echo "trimmed bundle is corrupt" >&2; exit 1; }
+else
+  [[ $(cat p1/part.* p2/part.* | md5sum) == $(cat b*/part.* | md5sum) ]] || { echo "split differs" >&2; exit 1; }
+fi
 du -sh b* | tr '\t' ' '

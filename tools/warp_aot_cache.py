@@ -74,22 +74,28 @@ def _touch_modules(args, log):
                     del env
 
 
-def compile_loaded_modules(root: pathlib.Path, archs, log) -> tuple[int, int]:
-    """compile_aot_module every loaded Warp module with kernels into ``root`` (a kernel cache dir)."""
+def compile_loaded_modules(root: pathlib.Path, archs, log, modules=None) -> tuple[int, int]:
+    """compile_aot_module every Warp module the process has loaded (or ``modules``) into ``root``.
+
+    ``root`` is laid out as a kernel cache (``root/<module identifier>/<identifier>.sm<arch>.cubin`` and
+    its ``.meta``), where ``Module.load`` on a CUDA device looks first. Only loaded modules: one that
+    is defined but never launched is skipped (Newton's soft contacts, 1 MB of CUDA, which the device
+    never compiles either).
+    """
     import warp as wp
     from warp._src import context
 
     done = skipped = 0
-    for name, module in list(context.user_modules.items()):
-        if not module.kernels or not module.execs:  # only what the CPU run loaded: a module that is
-            continue                                 # defined but never launched (Newton's soft contacts: 1 MB of CUDA) is not needed
-        module_dir = root / module.get_module_identifier()
+    for module in list(context.user_modules.values()) if modules is None else modules:
+        if not module.kernels or not module.execs:
+            continue
         try:
-            wp.compile_aot_module(module, arch=archs, module_dir=module_dir)
+            wp.compile_aot_module(module, arch=archs, module_dir=root / module.get_module_identifier(),
+                                  use_ptx=False)
             done += 1
-        except Exception as exc:  # a module with only generic kernels and no overloads, etc.
+        except Exception as exc:  # e.g. a module of generic kernels without overloads
             skipped += 1
-            log(f"  skipped {name}: {type(exc).__name__}: {str(exc).splitlines()[0][:120]}")
+            log(f"  skipped {module.name}: {type(exc).__name__}: {str(exc).splitlines()[0][:120]}")
     return done, skipped
 
 
