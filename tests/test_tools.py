@@ -6,6 +6,9 @@ import importlib.util
 import json
 import pathlib
 
+import numpy as np
+import pytest
+
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 
 
@@ -92,8 +95,6 @@ def test_reward_probe_reweights_the_terms_as_the_env_pays_them(tmp_path):
 def test_solver_sweep_applies_each_setting_and_reports_the_physics_checks(tmp_path):
     """tools/solver_sweep.py: a setting reaches the env (4 substeps of 12.5 ms), the drag and the scripted
     tracker run on it, and bad settings are refused by name."""
-    import pytest
-
     sweep = _load("solver_sweep")
     assert sweep.parse_settings("10:10:10, 4:2:3") == [(10, 10, 10), (4, 2, 3)]
     for bad in ("10:10", "10:0:10", "a:b:c", ""):
@@ -110,9 +111,6 @@ def test_solver_sweep_applies_each_setting_and_reports_the_physics_checks(tmp_pa
 
 
 def test_critic_probe_returns_and_fit(tmp_path):
-    import numpy as np
-    import pytest
-
     cp = _load("critic_probe")
     rng = np.random.default_rng()
     r = rng.normal(size=(7, 3))
@@ -139,3 +137,28 @@ def test_critic_probe_returns_and_fit(tmp_path):
     assert res["chain_columns"] == 15 and set(res["methods"]) == {"robotmover", "rl"}
     assert all({"r2_return_critic", "r2_return_critic_chain", "r2_reward_critic", "r2_reward_critic_chain",
                 "return_mean"} <= set(m) for m in res["methods"].values())
+
+
+def test_endings_shares_per_block_from_progress(tmp_path, capsys):
+    endings = _load("endings")
+    rng = np.random.default_rng()
+    cols = ["iteration", "episodes", "episode_length_s", "tracking_score"] + [f"ended_{r}" for r in endings.REASONS]
+    rows = []
+    for it in range(7):
+        counts = rng.integers(0, 9, len(endings.REASONS))
+        rows.append([it, int(counts.sum()), rng.uniform(1, 20), rng.uniform(0, 1), *counts.tolist()])
+    with open(tmp_path / "progress.csv", "w") as f:
+        f.write(",".join(cols) + "\n" + "\n".join(",".join(str(v) for v in r) for r in rows) + "\n")
+    assert endings.main([str(tmp_path), "--block", "3", "--json", str(tmp_path / "e.json")]) == 0
+    table = json.loads((tmp_path / "e.json").read_text())["runs"][str(tmp_path)]
+    assert [(b["first"], b["last"]) for b in table] == [(0, 2), (3, 5), (6, 6)]
+    for b, lo in zip(table, (0, 3, 6)):
+        chunk = np.array([r[4:] for r in rows[lo:lo + 3]], dtype=float)
+        assert b["episodes"] == chunk.sum()
+        for k, reason in enumerate(endings.REASONS):
+            assert b["share"][reason] == pytest.approx(chunk[:, k].sum() / chunk.sum())
+        assert b["tracking_score"] == pytest.approx(np.mean([r[3] for r in rows[lo:lo + 3]]))
+    (tmp_path / "bad").mkdir()
+    (tmp_path / "bad" / "progress.csv").write_text("iteration,episodes\n0,3\n")
+    with pytest.raises(SystemExit, match="lacks the columns"):
+        endings.main([str(tmp_path / "bad")])
