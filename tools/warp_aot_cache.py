@@ -24,7 +24,6 @@ CUDA toolkit (the H100/H200 machines are), and PTX otherwise, which this cache t
 from __future__ import annotations
 
 import argparse
-import os
 import pathlib
 import subprocess
 import sys
@@ -40,7 +39,9 @@ def _parse(argv):
     p.add_argument("--modes", default="sd,fd")
     p.add_argument("--methods", default="robotmover,rl", help="reward methods to build (their kernels differ)")
     p.add_argument("--starts", default="grasped,open", help="reset starts to build")
-    p.add_argument("--worlds", type=int, default=4, help="worlds of each CPU env (kernels do not depend on it)")
+    p.add_argument("--worlds", type=int, default=4,
+                   help="worlds of each CPU env (a module specialized on the world count would miss; the device "
+                        "then compiles it)")
     p.add_argument("--steps", type=int, default=3, help="env steps of each CPU env (touches every step kernel)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="EnvConfig override")
     p.add_argument("--part-size", default="15M")
