@@ -6,8 +6,9 @@
 #
 # 1. Unpacks the GPU bundle into /tmp/site, unless a warm machine already has it, and installs robotmover
 #    there (no network). The bundle travels in parts that each fit a call beside the tracked tree (64 MiB
-#    in all): `tools/gpu_bundle_split.sh` cuts it into .gpu-bundle/b1, b2, b3; the calls before copy b1
-#    and b2 to /tmp/gb, this one carries b3 (the last, small part, leaving room for the kernel cache).
+#    in all): `TRIM=1 tools/gpu_bundle_split.sh .gpu-bundle 47M` cuts a trimmed bundle into b1 and b2 (the
+#    call before copies b1 to /tmp/gb, this one carries b2); untrimmed, `tools/gpu_bundle_split.sh` cuts
+#    b1, b2, b3 (the calls before copy b1 and b2, this one carries b3). Either way: the last part here.
 # 2. Restores Warp's kernel cache from $WARP_CACHE_PARTS (default scratch/warpcache/part*, carried) into
 #    /tmp/warpcache when the machine has none: a fresh machine then skips the ~200 s first build.
 # 3. Exports PYTHONPATH, WARP_CACHE_PATH, PYTHONUNBUFFERED and MPLBACKEND, and prints the card and the
@@ -19,7 +20,7 @@ export PYTHONPATH=/tmp/site WARP_CACHE_PATH=/tmp/warpcache PYTHONUNBUFFERED=1 MP
 if [[ ! -d /tmp/site/warp ]]; then
   mkdir -p /tmp/gb && cp .gpu-bundle/*/part.* /tmp/gb/ 2>/dev/null  # the part carried into this call
   if ! ls /tmp/gb/part.* >/dev/null 2>&1; then
-    echo "gpu_setup: no bundle: copy the earlier parts (.gpu-bundle/b1, b2) to /tmp/gb in the calls before and carry the last (b3)" >&2
+    echo "gpu_setup: no bundle: copy the earlier parts (.gpu-bundle/b1[, b2]) to /tmp/gb in the calls before and carry the last" >&2
     return 3 2>/dev/null || exit 3
   fi
   mkdir -p /tmp/site && cat /tmp/gb/part.* | tar -xJ -C /tmp/site \
