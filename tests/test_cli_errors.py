@@ -21,6 +21,7 @@ CASES = [
     ("train", ["--iterations", "0", *CPU_RUN], "--iterations must be at least 1, got 0"),
     ("train", ["--iterations", "-3", *CPU_RUN], "--iterations must be at least 1, got -3"),
     ("train", ["--max-minutes", "0", *CPU_RUN], "--max-minutes must be a positive number"),
+    ("train", ["--stop-by", "1000", *CPU_RUN], "--stop-by) must be a future wall-clock time"),
     ("train", ["--set", "env.reward.w_pos=nan", *CPU_RUN], "RewardConfig.w_pos must be a finite number, got nan"),
     ("train", ["--set", "ppo.learning_rate=inf", *CPU_RUN], "PPOConfig.learning_rate must be a finite number"),
     ("train", ["--set", "env.termination.drop_time=-1", *CPU_RUN], "TerminationConfig.drop_time must be > 0.0"),

@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
 # Cut the GPU bundle (../shared/tools/gpu-bundle .gpu-bundle writes p1/part.00 and p2/part.01) into parts
 # that each travel in one device call beside the tracked tree: a call carries at most 64 MiB in all,
-# the tracked tree is ~17 MiB and the last call also carries the ~21 MiB Warp kernel cache.
+# the tracked tree is ~15.5 MiB and the last call also carries the Warp kernel cache (3.9 MiB as
+# tools/warp_aot_cache.py builds it; ~21 MiB as a device packs its own).
 #   tools/gpu_bundle_split.sh [.gpu-bundle] [45M]   ->  b1/part.00 b2/part.01 b3/part.02 (same bytes)
 #   TRIM=1 tools/gpu_bundle_split.sh .gpu-bundle 47M  ->  b1, b2 only: first repacks the bundle without what a
 #       training run never imports (MuJoCo's Studio GUI and Filament renderer, Newton's examples, test files),
-#       ~15 MiB less, so that two calls carry it (b1 + tree, b2 + tree + kernel cache, each under 64 MiB)
+#       92.3 -> 86.4 MiB, so that two calls carry it (b1 + tree, b2 + tree + kernel cache, each under 64 MiB)
 set -euo pipefail
 dir=${1:-.gpu-bundle}; size=${2:-45M}
 cd "$dir"

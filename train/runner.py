@@ -534,9 +534,10 @@ def train(cfg: TrainConfig | None = None, *, resume: str | None = None, iteratio
     invocation's wall time: when it is spent the run is checkpointed and the function returns
     (resume continues it), so long trainings fit limited sessions; its clock starts once the worlds are
     built and the kernels compiled. ``stop_by`` (seconds since the epoch) does the same at a wall-clock
-    time that everything counts against, the build included: the hard end of a device call. ``on_iteration(iteration, env=...,
-    writer=..., run_dir=...)`` is called on rank 0 after each iteration's progress row (e.g.
-    :class:`robotmover.train.video.VideoRecorder`); ``writer`` is the tensorboard writer.
+    time that everything counts against, the build included: the hard end of a device call.
+    ``on_iteration(iteration, env=..., writer=..., run_dir=...)`` is called on rank 0 after each
+    iteration's progress row (e.g. :class:`robotmover.train.video.VideoRecorder`); ``writer`` is the
+    tensorboard writer.
 
     Raises:
         ConfigError, CheckpointError, OSError, DeviceError: bad input, before any training.
@@ -589,8 +590,8 @@ def train(cfg: TrainConfig | None = None, *, resume: str | None = None, iteratio
     try:
         return _train_locked(run, cfg, resume=resume is not None, fresh=fresh, main_rank=main_rank, rank=rank,
                              world=world, max_minutes=max_minutes, stop_by=stop_by, verbose=verbose,
-                             evaluate_at_end=evaluate_at_end,
-                             log=log, on_iteration=on_iteration, checkpoint=checkpoint)
+                             evaluate_at_end=evaluate_at_end, log=log, on_iteration=on_iteration,
+                             checkpoint=checkpoint)
     except BaseException:
         if fresh and main_rank and not run.has_checkpoint() and not run.read_progress():
             remove_failed_start(run)  # a failed start leaves no folder holding only config.json
