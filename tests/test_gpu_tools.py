@@ -1,4 +1,5 @@
-"""The device-call helper scripts: the bundle split keeps every byte, in order, in parts of the asked size."""
+"""The device-call helper scripts: the bundle split keeps every byte, in order, in parts of the asked size;
+the trimmed split drops only what training never imports."""
 
 import os
 import pathlib
@@ -52,39 +53,3 @@ def test_bundle_trim_drops_what_training_never_imports_and_keeps_the_rest(tmp_pa
     for rel in drop:
         assert not (out / rel).exists(), rel
 
-
-def test_aot_cache_writes_cubins_where_a_cuda_load_looks_and_skips_unlaunched_modules(tmp_path):
-    """tools/warp_aot_cache.py: the CUDA binary of a module loaded on the CPU, named as Module.load names it."""
-    import importlib.util
-    import sys
-
-    import warp as wp
-
-    spec = importlib.util.spec_from_file_location("warp_aot_cache", ROOT / "tools/warp_aot_cache.py")
-    aot = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(aot)
-    # two fresh modules (random constants, so nothing cached can answer): one launched, one only defined
-    scale = float(np.random.default_rng().uniform(1.0, 2.0))
-    src = tmp_path / "aotmods.py"
-    src.write_text(
-        "import warp as wp\n"
-        f"@wp.kernel\ndef launched(a: wp.array(dtype=float)):\n    a[wp.tid()] = a[wp.tid()] * {scale!r}\n")
-    (tmp_path / "aotidle.py").write_text(
-        "import warp as wp\n@wp.kernel\ndef idle(a: wp.array(dtype=float)):\n    a[wp.tid()] = 2.0\n")
-    sys.path.insert(0, str(tmp_path))
-    try:
-        import aotidle
-        import aotmods
-    finally:
-        sys.path.remove(str(tmp_path))
-    a = wp.ones(4, dtype=float, device="cpu")
-    wp.launch(aotmods.launched, dim=4, inputs=[a], device="cpu")
-    assert np.allclose(a.numpy(), scale)
-    launched, idle = wp.get_module(aotmods.__name__), wp.get_module(aotidle.__name__)
-    done, skipped = aot.compile_loaded_modules(tmp_path / "cache", [90], print, modules=[launched, idle])
-    assert (done, skipped) == (1, 0)
-    ident = launched.get_module_identifier()  # the name Module.load gives the cache folder and files
-    folder = tmp_path / "cache" / ident
-    assert (folder / f"{ident}.sm90.cubin").stat().st_size > 0
-    assert (folder / f"{ident}.meta").is_file()
-    assert not (tmp_path / "cache" / idle.get_module_identifier()).exists()

@@ -5,34 +5,39 @@
     python tools/endings.py RUN... --block 10 --json endings.json
 
 For each run and each block of ``--block`` iterations: the episodes that ended in it, the share of
-them that ended by each reason (time_out, dropped, tipped, collision, fallen, nan; an episode ends
-for one reason, the first that applies), the mean episode length and the mean training tracking
+them that ended by each reason (the trainer's, `PROGRESS_REASONS`; an episode ends for one reason,
+the first that applies), the mean episode length and the mean training tracking
 score. This is the table behind "which endings dominate early in training" (`docs/results.md`).
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import pathlib
 import sys
 
-REASONS = ("time_out", "dropped", "tipped", "collision", "fallen", "nan")
+from robotmover.train.checkpoint import PROGRESS_REASONS as REASONS
+from robotmover.train.checkpoint import CheckpointError, Run
 
 
 def read_rows(run: pathlib.Path) -> list[dict[str, float]]:
-    path = run / "progress.csv" if run.is_dir() else run
-    if not path.is_file():
+    """progress.csv's rows as floats, read as the trainer reads them (a torn last row dropped)."""
+    if run.name == "progress.csv" and not run.is_dir():
+        run = run.parent
+    folder = Run(run)
+    if not folder.progress.is_file():
         raise SystemExit(f"endings: no progress.csv in {run}")
-    with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
+    try:
+        rows = folder.read_progress()
+    except CheckpointError as exc:
+        raise SystemExit(f"endings: {exc}") from None
     if not rows:
-        raise SystemExit(f"endings: {path} has no rows yet")
+        raise SystemExit(f"endings: {folder.progress} has no rows yet")
     missing = [c for c in ("iteration", "episodes", *(f"ended_{r}" for r in REASONS)) if c not in rows[0]]
     if missing:
-        raise SystemExit(f"endings: {path} lacks the columns {', '.join(missing)} (a progress.csv of robotmover train?)")
-    return [{k: float(v) if v not in ("", None) else float("nan") for k, v in r.items()} for r in rows]
+        raise SystemExit(f"endings: {folder.progress} lacks the columns {', '.join(missing)} (a progress.csv of robotmover train?)")
+    return rows
 
 
 def blocks(rows: list[dict[str, float]], size: int) -> list[dict]:

@@ -24,6 +24,7 @@ CUDA toolkit (the H100/H200 machines are), and PTX otherwise, which this cache t
 from __future__ import annotations
 
 import argparse
+import itertools
 import pathlib
 import subprocess
 import sys
@@ -59,20 +60,18 @@ def _touch_modules(args, log):
     from robotmover.config import EnvConfig, RewardConfig, ResetConfig, override
     from robotmover.env import MoveEnv
 
-    for obj in args.objects.split(","):
-        for mode in args.modes.split(","):
-            for method in args.methods.split(","):
-                for start in args.starts.split(","):
-                    cfg = EnvConfig(object=obj, mode=mode, reward=RewardConfig(method=method),
-                                    reset=ResetConfig(start=start), num_envs=args.worlds, device="cpu")
-                    cfg = override(cfg, args.set)
-                    t0 = time.time()
-                    env = MoveEnv(cfg)
-                    env.reset()
-                    for _ in range(args.steps):
-                        env.step(torch.zeros(args.worlds, env.num_actions))
-                    log(f"  {obj} {mode} {method} {start}: built and stepped in {time.time() - t0:.1f} s")
-                    del env
+    for obj, mode, method, start in itertools.product(args.objects.split(","), args.modes.split(","),
+                                                       args.methods.split(","), args.starts.split(",")):
+        cfg = EnvConfig(object=obj, mode=mode, reward=RewardConfig(method=method), reset=ResetConfig(start=start),
+                        num_envs=args.worlds, device="cpu")
+        cfg = override(cfg, args.set)
+        t0 = time.time()
+        env = MoveEnv(cfg)
+        env.reset()
+        for _ in range(args.steps):
+            env.step(torch.zeros(args.worlds, env.num_actions))
+        log(f"  {obj} {mode} {method} {start}: built and stepped in {time.time() - t0:.1f} s")
+        del env
 
 
 def compile_loaded_modules(root: pathlib.Path, archs, log, modules=None) -> tuple[int, int]:
