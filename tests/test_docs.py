@@ -61,3 +61,54 @@ def test_every_documented_command_exists(doc):
     shell = "\n".join(re.findall(r"```bash\n(.*?)```", (ROOT / doc).read_text(), flags=re.S))
     used = set(re.findall(r"^robotmover ([\w-]+)", shell, flags=re.M))
     assert used and used <= commands, f"documented but missing: {used - commands}"
+
+
+def _defaults_table() -> dict[str, str]:
+    """The value column of docs/results.md's "Why each default is what it is", by setting."""
+    text = (ROOT / "docs" / "results.md").read_text()
+    section = text.split("### Why each default is what it is", 1)[1].split("\n#", 1)[0]
+    return dict(re.findall(r"^\| `((?:env|ppo)\.[\w.]+)` \| `([^`]+)` \|", section, flags=re.M))
+
+
+def _disagreements(cfg) -> dict[str, tuple[str, object]]:
+    """The table's rows whose value is not ``cfg``'s: {setting: (documented, actual)}."""
+    import ast
+    import math
+
+    wrong = {}
+    for key, literal in _defaults_table().items():
+        value = cfg
+        for part in key.split("."):
+            assert hasattr(value, part), f"docs/results.md documents {key!r}, which TrainConfig does not have"
+            value = getattr(value, part)
+        doc = ast.literal_eval(literal)
+        if isinstance(doc, tuple):
+            same = isinstance(value, tuple) and len(doc) == len(value) and all(
+                math.isclose(a, b) for a, b in zip(doc, value, strict=True))
+        elif isinstance(doc, float):
+            same = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isclose(doc, value)
+        else:
+            same = type(doc) is type(value) and doc == value
+        if not same:
+            wrong[key] = (literal, value)
+    return wrong
+
+
+def test_the_documented_defaults_are_the_codes():
+    from robotmover.train.config import TrainConfig
+
+    rows = _defaults_table()
+    assert len(rows) >= 30, f"the defaults table lost its rows: {sorted(rows)}"
+    wrong = _disagreements(TrainConfig())
+    assert not wrong, f"docs/results.md's defaults table disagrees with the code (documented, actual): {wrong}"
+
+
+def test_the_defaults_check_reports_a_changed_default():
+    import dataclasses
+
+    from robotmover.train.config import TrainConfig
+
+    cfg = TrainConfig()
+    changed = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, entropy_coef=0.01),
+                                  env=dataclasses.replace(cfg.env, reset=dataclasses.replace(cfg.env.reset, start="open")))
+    assert _disagreements(changed) == {"ppo.entropy_coef": ("0.005", 0.01), "env.reset.start": ("'grasped'", "open")}
