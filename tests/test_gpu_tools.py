@@ -52,4 +52,3 @@ def test_bundle_trim_drops_what_training_never_imports_and_keeps_the_rest(tmp_pa
         assert (out / rel).read_bytes() == (site / rel).read_bytes(), rel
     for rel in drop:
         assert not (out / rel).exists(), rel
-
