@@ -23,7 +23,7 @@ class ActionMap:
 
     scale: wp.array[float]  # [action_count]
     motor_action: wp.array[wp.int32]  # [motor_count] column that offsets each motor's target, -1: none
-    motor_coord: wp.array[wp.int32]  # [motor_count] world-local coordinate of each motor
+    motor_coord: wp.array[wp.int32]  # [motor_count] world-local coordinate of each motor; -1: welded
     motor_lower: wp.array[float]  # [motor_count] joint limits [rad]
     motor_upper: wp.array[float]
     base_first: int  # first of the 6 base-twist columns (SD); -1: no base twist (FD)
@@ -56,8 +56,9 @@ def apply_actions(
         a = amap.motor_action[m]
         if a >= 0:
             target += processed[world, a]
-        joint_target_q[world * amap.coord_count + amap.motor_coord[m]] = wp.clamp(
-            target, amap.motor_lower[m], amap.motor_upper[m])
+        c = amap.motor_coord[m]
+        if c >= 0:  # a welded motor (-1) has no servo
+            joint_target_q[world * amap.coord_count + c] = wp.clamp(target, amap.motor_lower[m], amap.motor_upper[m])
 
 
 @wp.kernel(enable_backward=False)

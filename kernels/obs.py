@@ -64,8 +64,9 @@ def observation_layout(joint_count: int) -> list[list]:
 class ObservationLayout:
     """Which joints the policy sees and how the gripper's opening is scaled (static)."""
 
-    joint_coord: wp.array[wp.int32]  # [joint_count] world-local coordinate of each observed joint
-    joint_dof: wp.array[wp.int32]  # [joint_count] world-local DOF
+    joint_coord: wp.array[wp.int32]  # [joint_count] world-local coordinate of each observed joint; -1: welded
+    joint_dof: wp.array[wp.int32]  # [joint_count] world-local DOF; -1: welded
+    joint_welded_q: wp.array[float]  # [joint_count] the angle a welded joint is observed at (its home) [rad]
     gripper_coord: int  # world-local coordinate of the finger joint
     gripper_closed: float  # [rad] finger angle when closed
     gripper_open: float  # [rad] finger angle when fully open
@@ -121,8 +122,11 @@ def pack_observations(
         critic[world, i] = row[i]
     J = layout.joint_coord.shape[0]
     for j in range(J):
-        q = state.joint_q[world * state.coord_count + layout.joint_coord[j]]
-        qd = state.joint_qd[world * state.dof_count + layout.joint_dof[j]]
+        q = layout.joint_welded_q[j]
+        qd = float(0.0)
+        if layout.joint_coord[j] >= 0:
+            q = state.joint_q[world * state.coord_count + layout.joint_coord[j]]
+            qd = state.joint_qd[world * state.dof_count + layout.joint_dof[j]]
         policy[world, 9 + j] = q
         critic[world, 9 + j] = q
         policy[world, 9 + J + j] = qd

@@ -299,7 +299,7 @@ class ResetPose:
     dof_count: int
     root_coord: int
     object_coord: int
-    motor_coord: wp.array[wp.int32]  # [motor_count] world-local coordinate of each motor
+    motor_coord: wp.array[wp.int32]  # [motor_count] world-local coordinate of each motor; -1: welded (legs only)
     home: wp.array[float]  # [motor_count] home targets (legs home, arm stowed, gripper closed)
     arm_motor: wp.array[wp.int32]  # [arm_joint_count] the arm's motors, shoulder first
     gripper_motor: int
@@ -323,8 +323,10 @@ def write_motor_pose(
     zero-action targets alike."""
     for m in range(pose.motor_coord.shape[0]):
         nominal[world, m] = pose.home[m]
-        joint_target_q[c0 + pose.motor_coord[m]] = pose.home[m]
-        joint_q[c0 + pose.motor_coord[m]] = pose.home[m]
+        c = pose.motor_coord[m]
+        if c >= 0:  # a welded motor (-1) has no coordinate: it is at home by construction
+            joint_target_q[c0 + c] = pose.home[m]
+            joint_q[c0 + c] = pose.home[m]
     for i in range(pose.arm_motor.shape[0]):
         m = pose.arm_motor[i]
         nominal[world, m] = q_arm[world, i]

@@ -107,7 +107,7 @@ class RewardTables:
     ig_robot_kp: wp.array[wp.int32]  # [4] robot keypoints: root, shoulder, elbow, gripper
     foot_kp: wp.array[wp.int32]  # [foot_count] robot feet keypoints
     object_kp_offset: wp.array[wp.vec3]  # [3] object keypoints in the object frame
-    motor_dof: wp.array[wp.int32]  # [motor_count] world-local DOF of each motor
+    motor_dof: wp.array[wp.int32]  # [motor_count] world-local DOF of each motor; -1: welded
 
 
 @wp.struct
@@ -203,8 +203,10 @@ def reward_terms(
     terms[world, T_BASE_HEIGHT] = dh * dh
     tau = float(0.0)
     for m in range(tables.motor_dof.shape[0]):
-        t = joint_torque[world * state.dof_count + tables.motor_dof[m]]
-        tau += t * t
+        dof = tables.motor_dof[m]
+        if dof >= 0:  # a welded motor (-1) exerts no torque
+            t = joint_torque[world * state.dof_count + dof]
+            tau += t * t
     terms[world, T_TORQUE] = tau
     g = wp.quat_rotate_inv(qb, wp.vec3(0.0, 0.0, -1.0))
     terms[world, T_ORIENTATION] = g[0] * g[0] + g[1] * g[1]

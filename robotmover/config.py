@@ -395,6 +395,11 @@ class EnvConfig:
     legs_touch_ground: bool | None = None
     """Whether the robot's legs collide with the ground; None: in FD only (in SD the base is kinematic
     and the legs carry no weight; they still collide with the object)."""
+    weld_legs: bool | None = None
+    """Weld the leg joints at their standing pose (no leg DOF, servo or torque in the solver; the legs
+    keep their mass, shapes and keypoints, and are observed at the home angles with zero velocity);
+    None: in SD, where the policy does not move the legs and the base is kinematic. FD actuates
+    the legs, so it cannot weld them."""
     clips: str = "train"
     """Which reference clips episodes are drawn from: 'train' (the bank minus every 5th clip in name
     order, which evaluation holds out), 'eval' (only those) or 'all'."""
@@ -431,6 +436,8 @@ class EnvConfig:
             raise ConfigError(f"EnvConfig.device must be cpu, cuda or cuda:<index>, got {self.device!r}")
         if self.demos is not None and not self.demos.strip():
             raise ConfigError("EnvConfig.demos must be a file name or None, got an empty string")
+        if self.weld_legs and self.mode == "fd":
+            raise ConfigError("EnvConfig.weld_legs=true needs mode sd: FD's actions drive the leg joints")
         from robotmover.scenes.objects import get_object
         from robotmover.scenes.robot import get_robot
 
@@ -440,6 +447,11 @@ class EnvConfig:
     @property
     def method(self) -> str:
         return self.reward.method
+
+    @property
+    def welds_legs(self) -> bool:
+        """Whether the env welds the legs (``weld_legs``, None resolved: SD only)."""
+        return self.mode == "sd" if self.weld_legs is None else self.weld_legs
 
     @property
     def robot_count(self) -> int:

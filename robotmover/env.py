@@ -135,7 +135,8 @@ class MoveEnv:
         cfg = self.config
         self.worlds = build_worlds(self.num_envs, WorldSpec(
             object=self.object_spec, robot=self.robot_spec, kinematic_base=(cfg.mode == "sd"),
-            legs_touch_ground=cfg.legs_touch_ground, robot_count=self.robot_count), device=self.wp_device)
+            legs_touch_ground=cfg.legs_touch_ground, weld_legs=cfg.welds_legs, robot_count=self.robot_count),
+            device=self.wp_device)
         self.model, self.index = self.worlds.model, self.worlds.index
         self.robots = self.index.robots
         self.robot = self.robots[0]
@@ -208,9 +209,12 @@ class MoveEnv:
             base.coord_count, base.dof_count = self.index.coord_count, self.index.dof_count
             base.root_com = self._vec3(m.body_com.numpy()[r.root_body])
             base.height_min, base.height_max = self.robot_spec.base_height_range
-        dofs = list(r.motor_dof)
+        dofs = np.asarray(r.motor_dof)
+        home = np.asarray(r.home, dtype=np.float32)  # a welded motor (dof -1) is held at home
+        lower = np.where(dofs >= 0, m.joint_limit_lower.numpy()[np.maximum(dofs, 0)], home)
+        upper = np.where(dofs >= 0, m.joint_limit_upper.numpy()[np.maximum(dofs, 0)], home)
         return Actions(self.num_envs, motor_action=r.motor_action(cfg.mode), motor_coord=r.motor_coord,
-                       lower=m.joint_limit_lower.numpy()[dofs], upper=m.joint_limit_upper.numpy()[dofs],
+                       lower=lower, upper=upper,
                        scale=self.action_scale(slot), clip=cfg.action.clip, coord_count=self.index.coord_count,
                        base=base, accel=(cfg.action.base_accel, cfg.action.base_ang_accel), device=self.wp_device)
 
@@ -433,12 +437,16 @@ class MoveEnv:
         return d
 
     def _make_observation(self, slot: int = 0):
+        import warp as wp
+
         from robotmover.kernels.obs import Observation, ObservationLayout
 
         r, s = self.robots[slot], self.robot_spec
         layout = ObservationLayout()
         layout.joint_coord = self._i32([r.motor_coord[k] for k in r.observed_motors])
         layout.joint_dof = self._i32([r.motor_dof[k] for k in r.observed_motors])
+        layout.joint_welded_q = wp.array(np.asarray([r.home[k] for k in r.observed_motors], dtype=np.float32),
+                                         dtype=float, device=self.wp_device)
         layout.gripper_coord = r.motor_coord[r.gripper_motor]
         layout.gripper_closed, layout.gripper_open = s.gripper_closed, s.gripper_open
         segments = self.references[slot].bank.chain_dirs.shape[1] if self.config.critic_chain else 0

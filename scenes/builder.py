@@ -66,6 +66,10 @@ class WorldSpec:
     """Whether the legs collide with the ground; None: only when the base is not kinematic. Under a
     kinematic base (SD) the legs carry no weight, so their ground contacts only pit PD-held joints
     against the floor in every substep; they still collide with the object."""
+    weld_legs: bool | None = None
+    """Weld the leg joints at the home pose (:func:`~robotmover.scenes.robot.weld_joints`); None:
+    when the base is kinematic (SD), where nothing moves the legs and their 12 PD-held DOFs would
+    only cost the solver."""
 
     def object_spec(self) -> ObjectSpec:
         return self.object if isinstance(self.object, ObjectSpec) else get_object(self.object)
@@ -180,7 +184,8 @@ def build_template(spec: WorldSpec):
     for r in range(spec.robot_count):
         xform = None if r == 0 else wp.transform(wp.vec3(0.0, r * spec.robot_spacing, spec.robot.stand_height),
                                                  wp.quat_identity())
-        robot = add_robot(b, spec.robot, xform=xform)
+        weld = spec.kinematic_base if spec.weld_legs is None else spec.weld_legs
+        robot = add_robot(b, spec.robot, xform=xform, weld_legs=weld)
         if spec.kinematic_base:
             b.body_flags[robot.root_body] = int(newton.BodyFlags.KINEMATIC)
         touch = (not spec.kinematic_base) if spec.legs_touch_ground is None else spec.legs_touch_ground

@@ -18,13 +18,16 @@ the only one that knows how many joints a robot has.
 from __future__ import annotations
 
 import dataclasses
+import math
+import os
 import pathlib
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from xml.etree import ElementTree
 
 import numpy as np
 
-from robotmover.geometry import axis_angle_to_matrix, quat_from_axis_angle, quat_rotate
+from robotmover.geometry import axis_angle_to_matrix, quat_from_axis_angle, quat_multiply, quat_rotate
 
 __all__ = [
     "ARM_JOINTS",
@@ -42,6 +45,7 @@ __all__ = [
     "get_robot",
     "register_robot",
     "robot_names",
+    "weld_joints",
 ]
 
 # Spot's joints: the defaults of RobotSpec.
@@ -252,6 +256,10 @@ class RobotLayout:
     body_path_keypoints: tuple[tuple[int, ...], ...]
     """For every robot body (order ``bodies``), the keypoints on its kinematic path to the base,
     from the body outward to the base, padded with -1 to CHAIN_MAX_KEYPOINTS."""
+    welded_motors: tuple[int, ...] = ()
+    """Motors welded at their home angle (see :func:`weld_joints`): no coordinate, DOF or servo;
+    their ``motor_joint``, ``motor_coord`` and ``motor_dof`` are -1, and the kernels read their
+    angle as ``home`` and their velocity and torque as 0."""
 
     def keypoint(self, name: str) -> int:
         return self.keypoint_names.index(name)
@@ -296,12 +304,15 @@ def _short(label: str) -> str:
     return label.rsplit("/", 1)[-1]
 
 
-def add_robot(builder, spec: RobotSpec | None = None, *, xform=None) -> RobotLayout:
+def add_robot(builder, spec: RobotSpec | None = None, *, xform=None, weld_legs: bool = False) -> RobotLayout:
     """Add the robot to ``builder`` (a ``newton.ModelBuilder``) and return its layout.
 
     The robot gets a free root joint at ``xform`` (default: the origin at ``spec.stand_height``),
     the home pose, position servos on its motors (the MJCF's own where it has actuators, the
     spec's defaults where it has none), and collision filtering per ``spec.self_collision_pairs``.
+    ``weld_legs`` welds every leg joint at its home angle (:func:`weld_joints`): the legs keep
+    their bodies, masses, shapes and keypoints but add no DOF to the solver (SD, where the policy
+    does not move them and the base is kinematic).
 
     Raises:
         FileNotFoundError: the MJCF path does not exist.
@@ -313,15 +324,16 @@ def add_robot(builder, spec: RobotSpec | None = None, *, xform=None) -> RobotLay
     if xform is None:
         xform = wp.transform(wp.vec3(0.0, 0.0, spec.stand_height), wp.quat_identity())
     body0, joint0, shape0 = builder.body_count, builder.joint_count, builder.shape_count
-    _load_mjcf(builder, spec, xform)
+    home = spec.home_pose()
+    welded = tuple(j for leg in spec.leg_joints for j in leg) if weld_legs else ()
+    _load_mjcf(builder, spec, xform, weld={n: home[n] for n in welded})
     bodies = tuple(range(body0, builder.body_count))
     joints = range(joint0, builder.joint_count)
-    by_name = _motor_joints(builder, spec, joints, joint0)
+    by_name = _motor_joints(builder, spec, joints, joint0, welded)
     motor_names = spec.motor_joints
-    motor_joint = tuple(by_name[n] for n in motor_names)
-    motor_coord = tuple(builder.joint_q_start[j] for j in motor_joint)
-    motor_dof = tuple(builder.joint_qd_start[j] for j in motor_joint)
-    home = spec.home_pose()
+    motor_joint = tuple(-1 if n in welded else by_name[n] for n in motor_names)
+    motor_coord = tuple(-1 if j < 0 else builder.joint_q_start[j] for j in motor_joint)
+    motor_dof = tuple(-1 if j < 0 else builder.joint_qd_start[j] for j in motor_joint)
     _home_and_servos(builder, spec, motor_coord, motor_dof)
 
     child = {j: builder.joint_child[j] for j in joints}
@@ -359,25 +371,130 @@ def add_robot(builder, spec: RobotSpec | None = None, *, xform=None) -> RobotLay
         gripper_body=gripper_body, finger_body=finger_body, gripper_offset=tuple(spec.gripper_offset),
         foot_shapes=tuple(foot_shapes), leg_shapes=tuple(s for s in shapes if groups[builder.shape_body[s]] == "legs"),
         gripper_shapes=gripper_shapes, body_path_keypoints=tuple(body_path),
+        welded_motors=tuple(i for i, n in enumerate(motor_names) if n in welded),
     )
 
 
-def _load_mjcf(builder, spec: RobotSpec, xform) -> None:
+def _load_mjcf(builder, spec: RobotSpec, xform, weld: Mapping[str, float] | None = None) -> None:
     src = spec.mjcf
     if not src.lstrip().startswith("<") and not pathlib.Path(src).is_file():
         raise FileNotFoundError(f"robot MJCF not found: {src}")
+    resolver = None
+    if weld:
+        text = weld_joints(src, weld)
+        if not src.lstrip().startswith("<"):  # relative asset / include paths stay the file's
+            base = os.path.dirname(os.path.abspath(src))
+
+            def resolver(base_dir, file_path):
+                return os.path.normpath(os.path.join(base_dir or base, file_path))
+        src = text
     old_gap = builder.rigid_gap
     builder.rigid_gap = spec.shape_gap
     try:
-        builder.add_mjcf(src, xform=xform, floating=True, enable_self_collisions=True, override_root_xform=True)
+        builder.add_mjcf(src, xform=xform, floating=True, enable_self_collisions=True, override_root_xform=True,
+                         path_resolver=resolver)
     except ElementTree.ParseError as e:
         raise ValueError(f"robot MJCF {src if len(src) < 200 else '<xml>'} is not valid XML: {e}") from None
     finally:
         builder.rigid_gap = old_gap
 
 
-def _motor_joints(builder, spec: RobotSpec, joints, root_joint) -> dict[str, int]:
-    """Joint name -> builder joint index, checked: every motor present and a hinge, a free root."""
+def _mjcf_joint_defaults(root) -> dict[str, dict[str, str]]:
+    """Joint attributes of every MJCF default class, inheritance applied (top-level class: 'main')."""
+    out: dict[str, dict[str, str]] = {}
+
+    def walk(node, inherited):
+        joint = node.find("joint")
+        attrs = {**inherited, **(joint.attrib if joint is not None else {})}
+        out[node.get("class", "main")] = attrs
+        for child in node.findall("default"):
+            walk(child, attrs)
+
+    for top in root.findall("default"):
+        walk(top, {})
+    return out
+
+
+def weld_joints(mjcf: str, angles: Mapping[str, float]) -> str:
+    """The MJCF ``mjcf`` (a path or XML text) with each hinge named in ``angles`` welded at that angle [rad].
+
+    A welded hinge becomes a fixed joint of the same name (``type="fixed"``, which Newton's MJCF
+    importer reads as a weld, so the body keeps its place in the tree and its name lookup): its
+    body is turned by the angle about the hinge's axis through the hinge's position, so it and
+    every body below it sit exactly where the hinge held at that angle puts them; mass, inertia
+    and geoms are untouched. Actuators and sensors on a welded hinge are removed, and so are the
+    keyframes (their qpos still counts its coordinates). Only the file's own text is welded, not
+    its ``<include>`` s.
+
+    Raises:
+        FileNotFoundError: ``mjcf`` is neither XML text nor an existing file.
+        ValueError: a named joint is missing, not a hinge, not its body's only joint, or used by
+            an equality or a tendon; its body's orientation is not written as ``quat``; the XML is
+            malformed.
+    """
+    text = mjcf.lstrip().startswith("<")
+    if not text and not pathlib.Path(mjcf).is_file():
+        raise FileNotFoundError(f"robot MJCF not found: {mjcf}")
+    try:
+        root = ElementTree.fromstring(mjcf) if text else ElementTree.parse(mjcf).getroot()
+    except ElementTree.ParseError as e:
+        raise ValueError(f"robot MJCF {'<xml>' if text else mjcf} is not valid XML: {e}") from None
+    compiler = root.find("compiler")
+    degrees = (compiler.get("angle", "degree") if compiler is not None else "degree").lower() == "degree"
+    defaults = _mjcf_joint_defaults(root)
+    parent = {c: p for p in root.iter() for c in p}
+    joints = {j.get("name"): j for j in root.iter("joint") if parent.get(j) is not None and parent[j].tag == "body"}
+    missing = sorted(set(angles) - set(joints))
+    if missing:
+        raise ValueError(f"cannot weld {', '.join(missing)}: no such joint in the MJCF's bodies")
+    for section in ("equality", "tendon"):
+        for node in root.iter(section):
+            used = {v for e in node.iter() for k, v in e.attrib.items() if k in ("joint", "joint1", "joint2")}
+            if used & set(angles):
+                raise ValueError(f"cannot weld {', '.join(sorted(used & set(angles)))}: used by an MJCF <{section}>")
+    for name, angle in angles.items():
+        joint = joints[name]
+        body = parent[joint]
+        cls = joint.get("class")
+        up = body
+        while cls is None and up is not None:
+            cls = up.get("childclass")
+            up = parent.get(up)
+        attrs = {**defaults.get(cls or "main", defaults.get("main", {})), **joint.attrib}
+        if attrs.get("type", "hinge") != "hinge":
+            raise ValueError(f"cannot weld {name}: it is a {attrs['type']} joint, not a hinge")
+        if len(body.findall("joint")) + len(body.findall("freejoint")) > 1:
+            raise ValueError(f"cannot weld {name}: its body {body.get('name')!r} has more than one joint")
+        if any(body.get(k) is not None for k in ("axisangle", "euler", "xyaxes", "zaxis")):
+            raise ValueError(f"cannot weld {name}: write its body {body.get('name')!r}'s orientation as quat")
+        axis = np.array([float(v) for v in attrs.get("axis", "0 0 1").split()], dtype=np.float64)
+        axis /= np.linalg.norm(axis)
+        ref = float(attrs.get("ref", "0")) * (math.pi / 180.0 if degrees else 1.0)
+        p = np.array([float(v) for v in attrs.get("pos", "0 0 0").split()], dtype=np.float64)
+        w, x, y, z = (float(v) for v in body.get("quat", "1 0 0 0").split())
+        q_body = np.array([x, y, z, w]) / np.linalg.norm([x, y, z, w])  # xyzw
+        turn = quat_from_axis_angle(axis * (float(angle) - ref))
+        pos = np.array([float(v) for v in body.get("pos", "0 0 0").split()], dtype=np.float64)
+        pos = pos + quat_rotate(q_body, p - quat_rotate(turn, p))
+        q = quat_multiply(q_body, turn)
+        body.set("pos", " ".join(repr(float(v)) for v in pos))
+        body.set("quat", " ".join(repr(float(v)) for v in (q[3], q[0], q[1], q[2])))
+        joint.attrib.clear()
+        joint.set("name", name)
+        joint.set("type", "fixed")
+    for section in ("actuator", "sensor"):
+        for node in root.findall(section):
+            for e in list(node):
+                if e.get("joint") in angles:
+                    node.remove(e)
+    for node in root.findall("keyframe"):
+        root.remove(node)
+    return ElementTree.tostring(root, encoding="unicode")
+
+
+def _motor_joints(builder, spec: RobotSpec, joints, root_joint, welded: Iterable[str] = ()) -> dict[str, int]:
+    """Joint name -> builder joint index, checked: every motor present and a hinge (a fixed joint
+    where ``welded``), a free root."""
     import newton
 
     src = spec.mjcf
@@ -389,8 +506,12 @@ def _motor_joints(builder, spec: RobotSpec, joints, root_joint) -> dict[str, int
             f"robot {spec.name} names its {len(spec.motor_joints)} motors {', '.join(spec.motor_joints)}")
     if builder.joint_type[root_joint] != newton.JointType.FREE:
         raise ValueError("robot root joint is not free after loading")
+    welded = set(welded)
     for n in spec.motor_joints:
-        if builder.joint_type[by_name[n]] != newton.JointType.REVOLUTE:
+        if n in welded:
+            if builder.joint_type[by_name[n]] != newton.JointType.FIXED:
+                raise ValueError(f"robot joint {n} was welded but did not load as a fixed joint")
+        elif builder.joint_type[by_name[n]] != newton.JointType.REVOLUTE:
             raise ValueError(f"robot joint {n} must be a hinge (revolute) joint")
     return by_name
 
@@ -402,6 +523,8 @@ def _home_and_servos(builder, spec: RobotSpec, motor_coord, motor_dof) -> None:
     home = spec.home_pose()
     arm = set(spec.arm_joints)
     for name, c, d in zip(spec.motor_joints, motor_coord, motor_dof, strict=True):
+        if c < 0:  # welded: no coordinate, no servo
+            continue
         builder.joint_q[c] = home[name]
         builder.joint_target_q[c] = home[name]
         group = 2 if name == spec.gripper_joint else (1 if name in arm else 0)

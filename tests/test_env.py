@@ -316,3 +316,24 @@ def test_rsl_rl_ppo_trains_a_few_iterations(tmp_path):
     runner.learn(num_learning_iterations=2)
     assert runner.current_learning_iteration == 1
     assert any(p.name.startswith("model_") for p in tmp_path.iterdir())
+
+
+def test_sd_welds_the_legs_and_observes_them_at_home(sd_env, fd_env):
+    """SD's legs have no DOF in the solver; the observation keeps its 18 joints, the legs at home."""
+    r = sd_env.robot
+    assert r.welded_motors == r.leg_motors and fd_env.robot.welded_motors == ()
+    assert sd_env.index.dof_count == fd_env.index.dof_count - len(r.leg_motors)
+    assert sd_env.get_observations()["policy"].shape[1] == fd_env.get_observations()["policy"].shape[1]
+    gen = torch.Generator().manual_seed(3)
+    for _ in range(4):
+        obs, _, _, _ = sd_env.step(torch.rand(sd_env.num_envs, sd_env.num_actions, generator=gen) * 2 - 1)
+    J, legs = len(r.observed_motors), list(r.leg_motors)
+    policy = obs["policy"].numpy()
+    home = np.asarray(r.home, dtype=np.float32)[legs]
+    np.testing.assert_array_equal(policy[:, 9:9 + len(legs)], np.broadcast_to(home, (sd_env.num_envs, len(legs))))
+    assert np.all(policy[:, 9 + J:9 + J + len(legs)] == 0.0)
+    assert np.any(policy[:, 9 + len(legs):9 + J] != np.asarray(r.home, dtype=np.float32)[len(legs):J]), \
+        "the arm's joints are read from the simulation"
+    sd_env.reset()
+    jointed = _env(mode="sd", num_envs=2, weld_legs=False)
+    assert jointed.robot.welded_motors == () and jointed.index.dof_count == fd_env.index.dof_count

@@ -39,6 +39,7 @@ def test_policy_json_is_enough_to_write_a_controller(run, tmp_path):
     assert meta["pd"]["effort_limit"]["arm_f1x"] == 20.0
     assert list(meta["nominal_pose"])[:19] == list(MOTOR_JOINTS)
     assert meta["nominal_pose"]["fl_hy"] == pytest.approx(1.04), "legs at home"
+    assert meta["welded_in_simulation"]["joints"] == (list(MOTOR_JOINTS[:12]) if meta["mode"] == "sd" else [])
     assert meta["nominal_pose"]["arm_el0"] != 0.0, "the arm at its grasp configuration, not zero"
     lo, hi = meta["joint_limits"]["lower"], meta["joint_limits"]["upper"]
     assert all(lo[j] <= meta["nominal_pose"][j] <= hi[j] for j in MOTOR_JOINTS)

@@ -426,7 +426,8 @@ def _reward_reference(inp, w):
     ig = np.linalg.norm(e_h - e_r, axis=-1).mean(axis=(1, 2))
     out[:, T["ig"]] = np.exp(-(e_obj + w["w_ig"] * ig)) * base_gate
     out[:, T["base_height"]] = (Xb[:, 2] - w["base_height_target"]) ** 2
-    tau = inp["joint_torque"].reshape(W, -1)[:, inp["motor_dof"]]
+    dof = inp["motor_dof"]
+    tau = np.where(dof >= 0, inp["joint_torque"].reshape(W, -1)[:, np.maximum(dof, 0)], 0.0)
     out[:, T["torque"]] = (tau**2).sum(axis=1)
     g = qrot(np.stack([-Xb[:, 3], -Xb[:, 4], -Xb[:, 5], Xb[:, 6]], axis=-1), np.array([0.0, 0.0, -1.0]))
     out[:, T["orientation"]] = g[:, 0] ** 2 + g[:, 1] ** 2
@@ -436,10 +437,13 @@ def _reward_reference(inp, w):
     return out, track
 
 
-@pytest.mark.parametrize("gate_baselines", [0, 1])
-def test_reward_terms_match_reference(device, gate_baselines):
-    rng = np.random.default_rng(5 + gate_baselines)
+@pytest.mark.parametrize("gate_baselines,welded", [(0, False), (1, False), (0, True)],
+                         ids=["ungated", "gated", "legs-welded"])
+def test_reward_terms_match_reference(device, gate_baselines, welded):
+    rng = np.random.default_rng(5 + gate_baselines + 2 * welded)
     inp = _reward_inputs(rng)
+    if welded:  # SD's welded legs have no DOF (-1) and add no torque
+        inp["motor_dof"][:12] = -1
     params, w = _params(gate_baselines=gate_baselines)
     got, track = _run_reward(device, inp, params)
     ref, ref_track = _reward_reference(inp, w)
@@ -602,8 +606,9 @@ def test_reference_lookup_matches_reference(device):
 
 
 # ------------------------------------------------------------------------------- observations
-def test_target_velocity_and_observations_match_reference(device):
-    rng = np.random.default_rng(14)
+@pytest.mark.parametrize("welded", [False, True], ids=["jointed", "legs-welded"])
+def test_target_velocity_and_observations_match_reference(device, welded):
+    rng = np.random.default_rng(14 + welded)
     W, B, C, D = 6, 5, 30, 28
     body_q = random_transforms(rng, W * B)
     body_qd = rng.normal(size=(W * B, 6))
@@ -630,7 +635,11 @@ def test_target_velocity_and_observations_match_reference(device):
     critic = filled((W, kobs.critic_dim(18)), float, device)
     state = world_state(device, B, body_q, body_qd, object_body=obj, robot_root=root, joint_q=joint_q,
                         joint_qd=joint_qd, C=C, D=D)
-    layout = struct(kobs.ObservationLayout, device, joint_coord=motor_coord[:18], joint_dof=motor_dof[:18],
+    welded_q = rng.normal(size=18)
+    obs_coord, obs_dof = motor_coord[:18].copy(), motor_dof[:18].copy()
+    if welded:  # SD's legs: no coordinate or DOF, observed at their home angle with zero velocity
+        obs_coord[:12] = obs_dof[:12] = -1
+    layout = struct(kobs.ObservationLayout, device, joint_coord=obs_coord, joint_dof=obs_dof, joint_welded_q=welded_q,
                     gripper_coord=int(motor_coord[18]), gripper_closed=0.0, gripper_open=-1.57)
     wp.launch(kobs.pack_observations, dim=W, device=device, inputs=[
         state, layout, target, A(ref_quat, wp.quat, device), A(contact, wp.int32, device)],
@@ -641,6 +650,8 @@ def test_target_velocity_and_observations_match_reference(device):
     hb = yaw_from_quat(body_q[rb, 3:])
     q = joint_q.reshape(W, C)[:, motor_coord]
     qd = joint_qd.reshape(W, D)[:, motor_dof]
+    if welded:
+        q[:, :12], qd[:, :12] = welded_q[:12], 0.0
     ref_policy = np.concatenate([ref_target, to_plane(body_qd[rb, :3], hb), to_plane(body_qd[rb, 3:], hb), q[:, :18],
                                  qd[:, :18], (q[:, 18:19] - 0.0) / (-1.57), contact[:, None]], axis=1)
     assert ref_policy.shape[1] == 47
@@ -651,15 +662,19 @@ def test_target_velocity_and_observations_match_reference(device):
 
 
 # ------------------------------------------------------------------------------------ actions
-@pytest.mark.parametrize("mode", ["sd", "fd"])
+@pytest.mark.parametrize("mode", ["sd", "fd", "sd-welded"])
 def test_apply_actions_match_reference(device, mode):
     rng = np.random.default_rng(15)
+    welded = mode == "sd-welded"
+    mode = mode[:2]
     W, C = 5, 33
     n = 13 if mode == "sd" else 19
     actions = rng.normal(size=(W, n)) * 1.5  # some beyond the clip
     scale = rng.uniform(0.1, 1.0, n)
     nominal = rng.normal(size=(W, 19))
     motor_coord = np.arange(7, 26, dtype=np.int32)
+    if welded:  # the legs have no coordinate: no target is written for them
+        motor_coord[:12] = -1
     lo, hi = -np.ones(19) * 1.2, np.ones(19) * 1.2
     jt = filled(W * C, float, device)
     jt_ref = jt.numpy().copy()
@@ -682,7 +697,8 @@ def test_apply_actions_match_reference(device, mode):
         np.testing.assert_allclose(base.numpy(), 0.0)
     target = np.clip(target, lo, hi)
     jt_ref = jt_ref.reshape(W, C)
-    jt_ref[:, motor_coord] = target
+    live = motor_coord >= 0
+    jt_ref[:, motor_coord[live]] = target[:, live]
     np.testing.assert_allclose(jt.numpy().reshape(W, C), jt_ref, atol=1e-6)
 
 

@@ -10,6 +10,10 @@ rewards, observations), and say so in the commit.
 
 The tolerance allows for another CPU's float rounding (fused multiply-adds), not for a changed
 formula: a changed reward or observation is off by far more than 1e-4 within a few steps.
+
+The SD case keeps the legs jointed (``weld_legs=False``, the SD model the file was written with);
+``sdw`` is SD with the legs welded (the SD default since 2026-12-18), added to the file then
+without touching the other two cases' arrays.
 """
 
 from __future__ import annotations
@@ -25,14 +29,16 @@ from robotmover.env import MoveEnv
 
 GOLDEN = pathlib.Path(__file__).resolve().parent / "data" / "golden_rollout.npz"
 # A low object-tilt limit makes some worlds end (tipped) and reset inside the step.
-CASES = {"sd": dict(steps=14, amplitude=1.0, seed=5, object_tilt_max=0.06),
-         "fd": dict(steps=10, amplitude=0.5, seed=6, object_tilt_max=0.9)}
+CASES = {"sd": dict(steps=14, amplitude=1.0, seed=5, object_tilt_max=0.06, weld_legs=False),
+         "fd": dict(steps=10, amplitude=0.5, seed=6, object_tilt_max=0.9, weld_legs=None),
+         "sdw": dict(steps=14, amplitude=1.0, seed=5, object_tilt_max=0.06, weld_legs=True)}
 
 
-def rollout(mode: str) -> dict[str, np.ndarray]:
-    case = CASES[mode]
+def rollout(name: str) -> dict[str, np.ndarray]:
+    case = CASES[name]
     termination = TerminationConfig(object_tilt_max=case["object_tilt_max"])
-    env = MoveEnv(EnvConfig(mode=mode, num_envs=3, device="cpu", seed=case["seed"], termination=termination))
+    env = MoveEnv(EnvConfig(mode=name[:2], num_envs=3, device="cpu", seed=case["seed"], termination=termination,
+                            weld_legs=case["weld_legs"]))
     rng = np.random.default_rng(case["seed"])
     rows = {k: [] for k in ("critic", "reward", "done", "time_out", "terms", "log")}
     for step in range(case["steps"]):
@@ -50,22 +56,25 @@ def rollout(mode: str) -> dict[str, np.ndarray]:
     out = {k: np.stack(v) for k, v in rows.items()}
     out.update(body_q=snap["body_q"], robot_nodes=snap["robot_nodes"], ref_nodes=snap["ref_nodes"],
                clip=snap["clip"], frame=snap["frame"])
-    return {f"{mode}/{k}": v for k, v in out.items()}
+    return {f"{name}/{k}": v for k, v in out.items()}
 
 
 def test_a_short_rollout_gives_the_frozen_numbers():
     want = np.load(GOLDEN)
-    got = {**rollout("sd"), **rollout("fd")}
+    got = {k: v for name in CASES for k, v in rollout(name).items()}
     assert set(got) == set(want.files)
     for key, value in got.items():
         np.testing.assert_allclose(value, want[key], rtol=1e-4, atol=1e-4, err_msg=key)
 
 
 if __name__ == "__main__":
-    if sys.argv[1:] != ["--write"]:
-        sys.exit("usage: python tests/test_rollout_golden.py --write")
+    if sys.argv[1:2] != ["--write"] or not set(sys.argv[2:]) <= set(CASES):
+        sys.exit(f"usage: python tests/test_rollout_golden.py --write [CASE ...]  (cases: {', '.join(CASES)}; "
+                 "default all; named cases are rewritten, the others' arrays kept)")
     from robotmover.runtime import init_warp
 
     init_warp("cpu")
-    np.savez_compressed(GOLDEN, **rollout("sd"), **rollout("fd"))
-    print(f"wrote {GOLDEN}")
+    names = sys.argv[2:] or list(CASES)
+    kept = {k: v for k, v in np.load(GOLDEN).items() if k.split("/")[0] not in names} if GOLDEN.exists() else {}
+    np.savez_compressed(GOLDEN, **kept, **{k: v for name in names for k, v in rollout(name).items()})
+    print(f"wrote {GOLDEN}: {', '.join(names)} (kept: {', '.join(sorted({k.split('/')[0] for k in kept})) or 'none'})")

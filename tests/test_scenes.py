@@ -226,3 +226,112 @@ def test_n_worlds_hold_n_robots_and_objects_and_never_touch_each_other():
     # every world sees the same physics: identical worlds stay identical
     q = s0.joint_q.numpy().reshape(n, -1)
     np.testing.assert_allclose(q, np.broadcast_to(q[0], q.shape), atol=1e-5)
+
+
+# ----------------------------------------------------------------------------- welded legs (SD)
+def _home_keypoints(spec: WorldSpec):
+    """World positions of the robot's keypoints and bodies at the home pose (forward kinematics)."""
+    import newton
+
+    from robotmover.geometry import quat_rotate
+
+    worlds = build_worlds(1, spec, device="cpu")
+    model, r = worlds.model, worlds.index.robot
+    state = model.state()
+    newton.eval_fk(model, model.joint_q, model.joint_qd, state)
+    body_q = state.body_q.numpy().astype(np.float64)
+    kp = np.array([body_q[b, :3] + quat_rotate(body_q[b, 3:], np.asarray(off))
+                   for b, off in zip(r.keypoint_body, r.keypoint_offset, strict=True)])
+    return worlds, kp, body_q[list(r.bodies)]
+
+
+def test_welded_legs_sit_where_the_hinges_hold_them_at_home_and_leave_the_solver():
+    import newton
+
+    jointed, kp_j, bodies_j = _home_keypoints(WorldSpec(weld_legs=False))
+    welded, kp_w, bodies_w = _home_keypoints(WorldSpec(weld_legs=True))
+    np.testing.assert_allclose(kp_w, kp_j, atol=1e-5)
+    np.testing.assert_allclose(bodies_w, bodies_j, atol=1e-5)
+    rj, rw = jointed.index.robot, welded.index.robot
+    assert rw.welded_motors == rw.leg_motors and rj.welded_motors == ()
+    assert all(rw.motor_coord[m] == rw.motor_dof[m] == rw.motor_joint[m] == -1 for m in rw.leg_motors)
+    assert welded.index.dof_count == jointed.index.dof_count - 12
+    assert welded.index.coord_count == jointed.index.coord_count - 12
+    # same bodies, masses and shapes: only the leg joints' freedom is gone
+    assert welded.index.body_count == jointed.index.body_count
+    np.testing.assert_allclose(welded.model.body_mass.numpy(), jointed.model.body_mass.numpy())
+    assert len(rw.shapes) == len(rj.shapes) and rw.leg_shapes == rj.leg_shapes
+    assert rw.body_path_keypoints == rj.body_path_keypoints
+    # the arm and the gripper keep their servos; the solver has no leg actuator
+    solver = newton.solvers.SolverMuJoCo(welded.model, njmax=200, nconmax=64)
+    assert solver.mj_model.nu == 7 and solver.mj_model.nv == welded.index.dof_count
+    names = [lbl.rsplit("/", 1)[-1] for lbl in welded.model.joint_label]
+    assert [names[rw.motor_joint[m]] for m in rw.arm_motors] == list(MOTOR_JOINTS[12:18])
+
+
+def test_the_builder_welds_the_legs_only_under_a_kinematic_base():
+    assert build_worlds(1, WorldSpec(kinematic_base=True), device="cpu").index.robot.welded_motors == tuple(range(12))
+    assert build_worlds(1, WorldSpec(kinematic_base=False), device="cpu").index.robot.welded_motors == ()
+
+
+def _hinge_mjcf(joint_attrs: str, body_attrs: str = "", extra: str = "") -> str:
+    return f"""<mujoco><compiler angle="radian"/>
+  <default><joint axis="0 1 0"/><default class="roll"><joint axis="1 0 0"/></default></default>
+  <worldbody><body name="base" pos="0 0 1"><freejoint name="root"/><geom type="box" size="0.1 0.1 0.1"/>
+    <body name="link" pos="0.3 0.1 -0.2" {body_attrs}><joint name="j" {joint_attrs}/>
+      <geom type="capsule" size="0.02" fromto="0 0 0 0 0 -0.3"/>
+      <body name="tip" pos="0 0 -0.3"><geom type="sphere" size="0.03"/></body></body>
+  </body></worldbody>{extra}</mujoco>"""
+
+
+@pytest.mark.parametrize("joint_attrs,body_attrs", [
+    ('pos="0.05 -0.02 0.1"', ""),  # the hinge off the body origin, the default class's axis
+    ('class="roll"', 'quat="0.9238795 0 0 0.3826834"'),  # a class axis under a turned body
+    ('axis="0.3 0.4 0.5" pos="0 0 0.04"', 'quat="0.7071068 0.7071068 0 0"'),
+])
+def test_weld_joints_matches_the_hinge_at_that_angle(joint_attrs, body_attrs):
+    """Against Newton's own forward kinematics of the hinge at the angle, on random angles."""
+    import newton
+
+    from robotmover.scenes.robot import weld_joints
+
+    rng = np.random.default_rng(3)
+    xml = _hinge_mjcf(joint_attrs, body_attrs)
+    for angle in rng.uniform(-2.5, 2.5, 3):
+        poses = []
+        for src, q in ((xml, angle), (weld_joints(xml, {"j": angle}), None)):
+            b = newton.ModelBuilder()
+            b.add_mjcf(src, floating=True)
+            if q is not None:
+                b.joint_q[7] = q
+            m = b.finalize(device="cpu")
+            s = m.state()
+            newton.eval_fk(m, m.joint_q, m.joint_qd, s)
+            poses.append(s.body_q.numpy().astype(np.float64))
+        jointed, welded = poses
+        assert welded.shape == jointed.shape
+        np.testing.assert_allclose(welded[:, :3], jointed[:, :3], atol=1e-5)
+        dots = np.abs(np.sum(welded[:, 3:] * jointed[:, 3:], axis=1))  # q and -q are one rotation
+        np.testing.assert_allclose(dots, 1.0, atol=1e-5)
+
+
+def test_weld_joints_names_what_it_cannot_weld(tmp_path):
+    from robotmover.scenes.robot import weld_joints
+
+    with pytest.raises(ValueError, match="cannot weld nope: no such joint"):
+        weld_joints(_hinge_mjcf(""), {"nope": 0.0})
+    with pytest.raises(ValueError, match="slide joint, not a hinge"):
+        weld_joints(_hinge_mjcf('type="slide"'), {"j": 0.0})
+    with pytest.raises(ValueError, match="'link' has more than one joint"):
+        weld_joints(_hinge_mjcf('/><joint name="k" axis="1 0 0"'), {"j": 0.0})
+    with pytest.raises(ValueError, match="orientation as quat"):
+        weld_joints(_hinge_mjcf("", 'euler="0 0 1"'), {"j": 0.0})
+    with pytest.raises(ValueError, match="used by an MJCF <equality>"):
+        weld_joints(_hinge_mjcf("", extra='<equality><joint joint1="j"/></equality>'), {"j": 0.0})
+    with pytest.raises(ValueError, match="not valid XML"):
+        weld_joints("<mujoco><worldbody>", {"j": 0.0})
+    with pytest.raises(FileNotFoundError):
+        weld_joints(str(tmp_path / "none.xml"), {"j": 0.0})
+    # the actuator on a welded hinge goes with it; the others stay
+    xml = _hinge_mjcf("", extra='<actuator><position joint="j"/><position joint="root"/></actuator>')
+    assert weld_joints(xml, {"j": 0.0}).count("<position") == 1

@@ -165,8 +165,11 @@ def test_two_robot_sizes_are_twice_one_robot(one_env, two_env):
     P = o1["policy"].shape[1]
     q = two_env.state0.joint_q.numpy().reshape(W, -1)
     for r, robot in enumerate(two_env.index.robots):
-        coords = [robot.motor_coord[k] for k in robot.observed_motors]
-        np.testing.assert_allclose(o2["policy"][:, r * P + 9:r * P + 9 + len(coords)].numpy(), q[:, coords], atol=1e-6)
+        assert robot.welded_motors == robot.leg_motors  # SD: each robot's legs welded, observed at home
+        block = o2["policy"][:, r * P + 9:r * P + 9 + len(robot.observed_motors)].numpy()
+        for col, k in enumerate(robot.observed_motors):
+            want = robot.home[k] if k in robot.welded_motors else q[:, robot.motor_coord[k]]
+            np.testing.assert_allclose(block[:, col], want, atol=1e-6)
 
 
 def test_two_robot_world_builds_places_both_robots_and_holds(two_env):
@@ -245,7 +248,7 @@ def _robot_reward(env, snap, r, body_qd, torque, actions, prev):
     a, ap = actions[:, r * A:(r + 1) * A], prev[:, r * A:(r + 1) * A]
     return (weights["imitation"] * imitation
             + weights["base_height"] * (Xb[:, 2] - env.robot_spec.stand_height) ** 2
-            + weights["torque"] * (torque[:, list(robot.motor_dof)] ** 2).sum(axis=1)
+            + weights["torque"] * (torque[:, [d for d in robot.motor_dof if d >= 0]] ** 2).sum(axis=1)  # welded: -1
             + weights["orientation"] * (g_b[:, 0] ** 2 + g_b[:, 1] ** 2)
             + weights["action_rate"] * ((a - ap) ** 2).sum(axis=1))
 

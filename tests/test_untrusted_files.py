@@ -143,6 +143,23 @@ def test_train_config_values_are_checked_and_json_configs_too():
         config_from_dict(data)
 
 
+def test_a_stored_config_from_before_the_welded_legs_keeps_its_jointed_legs():
+    """Re-evaluating a run trained with jointed SD legs must not switch it to the welded default."""
+    import dataclasses
+
+    from robotmover.train.config import TrainConfig, config_from_dict
+
+    data = dataclasses.asdict(TrainConfig())
+    assert config_from_dict(data).env.weld_legs is None  # a current config keeps the default
+    del data["env"]["weld_legs"]
+    assert config_from_dict(data).env.weld_legs is False
+    data["env"]["weld_legs"] = True
+    assert config_from_dict(data).env.weld_legs is True
+    data["env"]["mode"] = "fd"
+    with pytest.raises(ConfigError, match="weld_legs=true needs mode sd"):
+        config_from_dict(data)
+
+
 def test_demonstrations_of_another_category_are_refused_unless_asked_for(tmp_path):
     from robotmover.env import MoveEnv
 

@@ -143,6 +143,7 @@ class WarpPipeline:
         mc, md = x["motor_coord"], x["motor_dof"]
         layout.joint_coord = wp.array(mc[:18], dtype=i32, device=device)
         layout.joint_dof = wp.array(md[:18], dtype=i32, device=device)
+        layout.joint_welded_q = wp.zeros(18, dtype=float, device=device)  # unused: no joint is welded here
         layout.gripper_coord, layout.gripper_closed, layout.gripper_open = int(mc[18]), 0.0, -1.57
         self.obs = obs.Observation(W, layout, device)
         self.obs.command.assign(x["target"].astype(np.float32))  # the target velocity given as a command

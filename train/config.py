@@ -123,7 +123,16 @@ class TrainConfig:
 
 
 def config_from_dict(data, *, where: str = "") -> TrainConfig:
-    """A :class:`TrainConfig` from its ``dataclasses.asdict`` form (config.json, a checkpoint), validated."""
+    """A :class:`TrainConfig` from its ``dataclasses.asdict`` form (config.json, a checkpoint), validated.
+
+    A stored config is complete (``asdict`` writes every field), so one whose ``env`` lacks
+    ``weld_legs`` was written before the SD legs were welded (2026-12-18): it gets
+    ``weld_legs=False``, the jointed legs it was trained with, so that re-evaluating a reported
+    run reproduces its numbers instead of silently switching to the new default.
+    """
+    env = data.get("env") if isinstance(data, dict) else None
+    if isinstance(env, dict) and "weld_legs" not in env:
+        data = {**data, "env": {**env, "weld_legs": False}}
     return from_dict(TrainConfig, data, where=where)
 
 

@@ -24,7 +24,10 @@ def robot_constants(env_cfg) -> dict:
     limits, the nominal pose, the action columns.
 
     The gains are read from the solver's MuJoCo position actuators, the nominal arm pose is the
-    reset IK's solution for the nominal placement (object straight ahead at the reach).
+    reset IK's solution for the nominal placement (object straight ahead at the reach). The legs are
+    described with their servos even where training welded them (SD's default, listed in
+    ``welded_in_simulation``): the robot a controller drives has leg joints, and the policy's
+    observation holds them at home.
     """
     import dataclasses
 
@@ -32,7 +35,8 @@ def robot_constants(env_cfg) -> dict:
 
     from robotmover.env import MoveEnv
 
-    env = MoveEnv(dataclasses.replace(env_cfg, num_envs=1, device="cpu"))
+    welded = env_cfg.welds_legs
+    env = MoveEnv(dataclasses.replace(env_cfg, num_envs=1, device="cpu", weld_legs=False))
     try:
         r, spec = env.robot, env.robot_spec
         joints = list(r.motor_names)
@@ -61,6 +65,7 @@ def robot_constants(env_cfg) -> dict:
             "action_scale": [float(v) for v in env.action_scale()],
             "critic_chain_segments": env.observation.chain_segments,
             "base_height_range": list(spec.base_height_range), "sim_dt": env.sim_dt, "substeps": env.substeps,
+            "welded_in_simulation": [joints[m] for m in r.leg_motors] if welded else [],
         }
     finally:
         env.close()
@@ -124,6 +129,10 @@ def policy_metadata(env_cfg, data: dict, robot: dict | None = None) -> dict:
                         **({"note": f"{R} robots: robot r's block is columns [r * {policy_dim(J)}, (r + 1) * "
                                     f"{policy_dim(J)}), each laid out as `layout`"} if R > 1 else {})},
         "joints": list(joints),
+        "welded_in_simulation": {
+            "joints": robot["welded_in_simulation"],
+            "note": "trained with these joints welded at home (no servo, no DOF): the policy saw them at their "
+                    "home angle with zero velocity; hold them there, or feed the observation those values"},
         "action": {
             "dim": R * len(robot["actions"]),
             **({"robots": f"{R} robots: robot r's block is columns [r * {len(robot['actions'])}, (r + 1) * "
