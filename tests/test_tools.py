@@ -38,6 +38,21 @@ def test_env_benchmark_runs_and_graph_matches_eager(tmp_path):
     assert reads["update_log_per_iteration"] > 0  # the counter sees reads (PPO's loss items)
 
 
+def test_env_benchmark_runs_variants_beside_the_plain_config(tmp_path, capsys):
+    bench = _load("bench")
+    out = tmp_path / "bench.json"
+    assert bench.main(["--device", "cpu", "--worlds", "2", "--modes", "sd", "--steps", "1", "--repeats", "1",
+                       "--warmup", "1", "--no-stages", "--variant", "jointed-legs:weld_legs=false",
+                       "--out", str(out)]) == 0
+    rows = json.loads(out.read_text())["rows"]
+    assert [r["variant"] for r in rows] == ["", "jointed-legs"]
+    assert "jointed-legs" in capsys.readouterr().out
+    assert bench.parse_variant("a:x=1,y=2") == ("a", ["x=1", "y=2"])
+    for bad in ("weld_legs=false", "a:", ":x=1", "a:x"):
+        with pytest.raises(SystemExit, match="expected NAME:KEY=VALUE"):
+            bench.parse_variant(bad)
+
+
 def test_kernel_benchmark_checks_torch_against_warp(tmp_path):
     out = tmp_path / "k.json"
     assert _load("bench_kernels").main(["--device", "cpu", "--worlds", "8", "--repeats", "1", "--inner", "1",

@@ -66,7 +66,17 @@ def _free_memory(device):
     return torch.cuda.mem_get_info(device)[0]
 
 
-def bench_case(mode, worlds, args):
+def parse_variant(text: str) -> tuple[str, list[str]]:
+    """``NAME:KEY=VALUE[,KEY=VALUE...]`` -> (NAME, [KEY=VALUE, ...]): a set of EnvConfig overrides
+    benchmarked beside the plain configuration in the same run."""
+    name, sep, sets = text.partition(":")
+    items = [s for s in sets.split(",") if s]
+    if not sep or not name or not items or any("=" not in s for s in items):
+        raise SystemExit(f"--variant {text!r}: expected NAME:KEY=VALUE[,KEY=VALUE...]")
+    return name, items
+
+
+def bench_case(mode, worlds, args, variant=("", ())):
     import torch
 
     from robotmover.config import EnvConfig, override
@@ -74,7 +84,8 @@ def bench_case(mode, worlds, args):
 
     device = args.device
     free0 = _free_memory(device)
-    cfg = override(EnvConfig(num_envs=worlds, device=device, mode=mode, object=args.object), args.set)
+    cfg = override(EnvConfig(num_envs=worlds, device=device, mode=mode, object=args.object),
+                   [*args.set, *variant[1]])
     t0 = time.perf_counter()
     env = MoveEnv(cfg)
     build_s = time.perf_counter() - t0
@@ -124,7 +135,7 @@ def bench_case(mode, worlds, args):
         env.reset()
     diag = env.diagnostics()
     row = {
-        "mode": mode, "worlds": worlds, "build_s": build_s,
+        "mode": mode, "variant": variant[0], "worlds": worlds, "build_s": build_s,
         "full_steps_per_s": worlds * args.steps / full_s, "bare_steps_per_s": worlds * args.steps / bare_s,
         "full_ms": 1e3 * full_s / args.steps, "bare_ms": 1e3 * bare_s / args.steps,
         "ratio_full_over_bare_time": full_s / bare_s,
@@ -319,6 +330,9 @@ def main(argv=None) -> int:
     p.add_argument("--train-iterations", type=int, default=0,
                    help="also measure PPO training throughput over this many iterations (at the largest size)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="EnvConfig override")
+    p.add_argument("--variant", action="append", default=[], metavar="NAME:KEY=VALUE[,...]",
+                   help="also bench every mode and size with these EnvConfig overrides, in the same run "
+                        "(e.g. jointed-legs:weld_legs=false); the table gives each variant's time over the plain one's")
     p.add_argument("--out", default=None, help="write the results as JSON here")
     args = p.parse_args(argv)
     from robotmover.runtime import init_warp
@@ -327,14 +341,16 @@ def main(argv=None) -> int:
     card = _card(args.device)
     rows, checks, training, reads = [], [], [], []
     sizes = [int(x) for x in args.worlds.split(",")]
+    variants = [("", ()), *(parse_variant(v) for v in args.variant)]
     for mode in args.modes.split(","):
         if args.check_graph:
             checks.append(check_graph(mode, min(64, sizes[0]), args))
         if args.count_host_reads:
             reads.append(count_host_reads(mode, sizes[0], args))
         for w in sizes:
-            rows.append(bench_case(mode, w, args))
-            print(json.dumps(rows[-1]), flush=True)
+            for variant in variants:
+                rows.append(bench_case(mode, w, args, variant))
+                print(json.dumps(rows[-1]), flush=True)
         if args.train_iterations:
             training.append(bench_training(mode, max(sizes), args))
             print(json.dumps(training[-1]), flush=True)
@@ -344,15 +360,17 @@ def main(argv=None) -> int:
         with open(args.out, "w") as f:
             json.dump(result, f, indent=2)
     print(f"\n{card}")
-    print(f"{'mode':<4} {'worlds':>7} {'full steps/s':>13} {'bare steps/s':>13} {'full/bare time':>15} "
-          f"{'mem/world':>10}")
+    print(f"{'mode':<4} {'variant':<14} {'worlds':>7} {'full steps/s':>13} {'bare steps/s':>13} {'full/bare time':>15} "
+          f"{'mem/world':>10} {'full/plain time':>16}")
+    plain = {(r["mode"], r["worlds"]): r for r in rows if not r["variant"]}
     for r in rows:
         mem = f"{r['device_mem_per_world_kb']:.0f} KB" if "device_mem_per_world_kb" in r else "-"
-        print(f"{r['mode']:<4} {r['worlds']:>7} {r['full_steps_per_s']:>13,.0f} {r['bare_steps_per_s']:>13,.0f} "
-              f"{r['ratio_full_over_bare_time']:>15.2f} {mem:>10}")
+        rel = r["full_ms"] / plain[(r["mode"], r["worlds"])]["full_ms"]
+        print(f"{r['mode']:<4} {r['variant'] or '-':<14} {r['worlds']:>7} {r['full_steps_per_s']:>13,.0f} "
+              f"{r['bare_steps_per_s']:>13,.0f} {r['ratio_full_over_bare_time']:>15.2f} {mem:>10} {rel:>16.2f}")
     for r in rows:
         if r["stages_ms"]:
-            print(f"stages {r['mode']} {r['worlds']}: " + ", ".join(f"{k} {v:.3f} ms" for k, v in r["stages_ms"].items()))
+            print(f"stages {r['mode']} {r['variant'] or '-'} {r['worlds']}: " + ", ".join(f"{k} {v:.3f} ms" for k, v in r["stages_ms"].items()))
     for t in training:
         print(f"training {t['mode']} {t['worlds']} worlds: {t['train_steps_per_s']:,.0f} env-steps/s end to end, "
               f"collection {t['collect_steps_per_s']:,.0f}/s, update {t['update_share']:.0%} of the time")

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The environment benchmark of one device session (docs/measurements.md): SD and FD at the given
-# world counts, SD with and without the legs' ground contacts, graph vs eager, training throughput.
+# world counts, graph vs eager, training throughput; SD's welded legs (the default) against jointed
+# legs, and jointed legs in ground contact, in one run.
 #
 #   WORLDS=4096 tools/gpu_bench.sh            # results in $OUT/bench*.json, a table on stdout
 set -uo pipefail
@@ -13,7 +14,8 @@ python3 tools/bench.py --device cuda:0 --worlds "$WORLDS" --modes sd,fd --steps 
   --check-graph --train-iterations "${TRAIN_IT:-4}" --out "$OUT/bench.json" >"$OUT/bench.log" 2>&1
 echo "bench (compile included) $(( $(date +%s) - t0 )) s" | tee -a "$OUT/bench.log"
 python3 tools/bench.py --device cuda:0 --worlds "$WORLDS" --modes sd --steps "$STEPS" --repeats "$REPEATS" \
-  --no-stages --set legs_touch_ground=true --out "$OUT/bench-sd-legs-on-ground.json" >"$OUT/bench-legs.log" 2>&1
+  --no-stages --variant jointed-legs:weld_legs=false --variant legs-on-ground:weld_legs=false,legs_touch_ground=true \
+  --out "$OUT/bench-sd-legs.json" >"$OUT/bench-legs.log" 2>&1
 grep -c "nconmax\|njmax overflow\|overflow" "$OUT/bench.log" | sed 's/^/overflow lines: /'
 tail -12 "$OUT/bench.log"
-tail -3 "$OUT/bench-legs.log"
+tail -5 "$OUT/bench-legs.log"
