@@ -53,6 +53,22 @@ def test_env_benchmark_runs_variants_beside_the_plain_config(tmp_path, capsys):
             bench.parse_variant(bad)
 
 
+def test_leg_probe_times_the_three_leg_models(tmp_path, capsys):
+    probe = _load("leg_probe")
+    out = tmp_path / "legs.json"
+    assert probe.main(["--device", "cpu", "--worlds", "2", "--steps", "2", "--repeats", "1", "--warmup", "1",
+                       "--out", str(out)]) == 0
+    rows = {r["model"]: r for r in json.loads(out.read_text())["rows"]}
+    assert set(rows) == {"jointed", "welded", "collapsed"}
+    assert rows["jointed"]["dofs_per_world"] == rows["welded"]["dofs_per_world"] + 12
+    assert rows["collapsed"]["dofs_per_world"] == rows["welded"]["dofs_per_world"]
+    assert rows["collapsed"]["bodies_per_world"] == rows["welded"]["bodies_per_world"] - 12
+    assert rows["welded"]["time_over_welded"] == 1.0 and all(r["substep_ms"] > 0 for r in rows.values())
+    assert "collapsed" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        probe.main(["--models", "welded,statue"])
+
+
 def test_kernel_benchmark_checks_torch_against_warp(tmp_path):
     out = tmp_path / "k.json"
     assert _load("bench_kernels").main(["--device", "cpu", "--worlds", "8", "--repeats", "1", "--inner", "1",
