@@ -375,14 +375,19 @@ def add_robot(builder, spec: RobotSpec | None = None, *, xform=None, weld_legs: 
     )
 
 
+def _is_xml_text(src: str) -> bool:
+    """An MJCF given as XML text rather than as a file path."""
+    return src.lstrip().startswith("<")
+
+
 def _load_mjcf(builder, spec: RobotSpec, xform, weld: Mapping[str, float] | None = None) -> None:
     src = spec.mjcf
-    if not src.lstrip().startswith("<") and not pathlib.Path(src).is_file():
+    if not _is_xml_text(src) and not pathlib.Path(src).is_file():
         raise FileNotFoundError(f"robot MJCF not found: {src}")
     resolver = None
     if weld:
         text = weld_joints(src, weld)
-        if not src.lstrip().startswith("<"):  # relative asset / include paths stay the file's
+        if not _is_xml_text(src):  # relative asset / include paths stay the file's
             base = os.path.dirname(os.path.abspath(src))
 
             def resolver(base_dir, file_path):
@@ -432,7 +437,7 @@ def weld_joints(mjcf: str, angles: Mapping[str, float]) -> str:
             an equality or a tendon; its body's orientation is not written as ``quat``; the XML is
             malformed.
     """
-    text = mjcf.lstrip().startswith("<")
+    text = _is_xml_text(mjcf)
     if not text and not pathlib.Path(mjcf).is_file():
         raise FileNotFoundError(f"robot MJCF not found: {mjcf}")
     try:
