@@ -56,7 +56,7 @@ def test_env_benchmark_runs_variants_beside_the_plain_config(tmp_path, capsys):
 def test_leg_probe_times_the_three_leg_models(tmp_path, capsys):
     probe = _load("leg_probe")
     out = tmp_path / "legs.json"
-    assert probe.main(["--device", "cpu", "--worlds", "2", "--steps", "2", "--repeats", "1", "--warmup", "1",
+    assert probe.main(["--device", "cpu", "--worlds", "2", "--steps", "1", "--repeats", "1", "--warmup", "1",
                        "--out", str(out)]) == 0
     rows = {r["model"]: r for r in json.loads(out.read_text())["rows"]}
     assert set(rows) == {"jointed", "welded", "collapsed"}
@@ -64,6 +64,7 @@ def test_leg_probe_times_the_three_leg_models(tmp_path, capsys):
     assert rows["collapsed"]["dofs_per_world"] == rows["welded"]["dofs_per_world"]
     assert rows["collapsed"]["bodies_per_world"] == rows["welded"]["bodies_per_world"] - 12
     assert rows["welded"]["time_over_welded"] == 1.0 and all(r["substep_ms"] > 0 for r in rows.values())
+    assert all(r["capacity_overflows"] == 0 for r in rows.values()), "the env's capacities hold for every model"
     assert "collapsed" in capsys.readouterr().out
     with pytest.raises(SystemExit):
         probe.main(["--models", "welded,statue"])

@@ -2,7 +2,7 @@
 """Bare MuJoCo-Warp substep time of SD worlds for three models of the legs, in one run.
 
     python tools/leg_probe.py --device cpu --worlds 32
-    python tools/leg_probe.py --device cuda:0 --worlds 4096 --steps 200
+    python tools/leg_probe.py --device cuda:0 --worlds 4096 --steps 20
 
 The models (chair SD, kinematic base, the chair standing in front of the robot, nothing of ours
 around the solver):
@@ -13,7 +13,10 @@ around the solver):
   ``collapse_fixed_joints``): 12 fewer bodies as well. The environment does not build this one
   (its keypoints and contact tables name the leg bodies); this probe says whether it would pay.
 
-Prints each model's bodies, DOFs and time per substep, and its time over the welded model's. On a
+Each model steps through the environment's physics stage (``kernels.physics.Physics``: the default
+solver settings, capacities sized from the scene, overflows counted) and is timed as
+``tools/bench.py`` times bare physics (a CUDA graph on a GPU, the median of the blocks). Prints each
+model's bodies, DOFs, time per control step and per substep, and its time over the welded model's. On a
 CPU the time includes Warp's per-launch host overhead, which no model changes; on a GPU the solver
 step is captured in a CUDA graph (as the environment runs it), so the GPU's ratios are the ones that
 count.
@@ -23,7 +26,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
+import pathlib
+import sys
 
 MODELS = {"jointed": (False, False), "welded": (True, False), "collapsed": (True, True)}
 
@@ -43,55 +47,42 @@ def _model(worlds: int, weld: bool, collapse: bool, device: str):
     return main.finalize(device=device)
 
 
-def probe(worlds: int = 32, *, steps: int = 40, repeats: int = 3, warmup: int = 20, device: str = "cpu",
+def _bench():
+    """tools/bench.py, whose graph capture and block timing this probe shares."""
+    here = str(pathlib.Path(__file__).resolve().parent)
+    if here not in sys.path:
+        sys.path.insert(0, here)
+    import bench
+
+    return bench
+
+
+def probe(worlds: int = 32, *, steps: int = 4, repeats: int = 3, warmup: int = 2, device: str = "cpu",
           models=tuple(MODELS)) -> list[dict]:
-    import newton
+    """Each model's bare physics through the environment's own physics stage (``Physics``: the
+    default solver settings and capacities, overflows counted), ``steps`` control steps a block."""
     import warp as wp
 
-    from robotmover.config import SolverConfig
+    from robotmover.config import EnvConfig
+    from robotmover.kernels.physics import Physics
 
-    sc = SolverConfig()
+    bench, cfg = _bench(), EnvConfig()
     rows = []
     for name in models:
         model = _model(worlds, *MODELS[name], device)
-        solver = newton.solvers.SolverMuJoCo(model, njmax=450, nconmax=100, iterations=sc.iterations,
-                                             ls_iterations=sc.ls_iterations, cone=sc.cone, integrator=sc.integrator,
-                                             impratio=sc.impratio, enable_multiccd=sc.multiccd)
-        solver.mjw_model.opt.warn_overflow = 0  # iteration limits are expected here; not the question
-        s0, s1, ctl = model.state(), model.state(), model.control()
-        contacts = newton.Contacts(solver.get_max_contact_count(), 0, device=device)
-        dt = 1.0 / (20.0 * sc.substeps)
-        pair = [s0, s1]
-
-        def block(n):
-            for _ in range(n):
-                solver.step(pair[0], pair[1], ctl, contacts, dt)
-                pair.reverse()
-
-        block(warmup)
-        graph = None
-        if wp.get_device(device).is_cuda:
-            if steps % 2:
-                raise SystemExit("--steps must be even on a GPU (the captured block swaps the states back)")
-            with wp.ScopedCapture(device=device) as cap:
-                block(steps)
-            graph = cap.graph
-        times = []
-        for _ in range(repeats):
-            wp.synchronize_device(device)
-            t = time.perf_counter()
-            if graph is not None:
-                wp.capture_launch(graph)
-            else:
-                block(steps)
-            wp.synchronize_device(device)
-            times.append((time.perf_counter() - t) / steps)
+        phys = Physics(model, cfg.solver, worlds, cfg.control_dt, device)
+        for _ in range(warmup):
+            phys.launch()
+        cuda = wp.get_device(device).is_cuda
+        step = bench._captured(phys.launch, device, wp.get_stream(device) if cuda else None)
+        step_s = bench._time_blocks(step, device, steps, repeats) / steps
         rows.append({"model": name, "worlds": worlds, "bodies_per_world": model.body_count // worlds,
-                     "dofs_per_world": model.joint_dof_count // worlds, "substep_ms": 1e3 * min(times),
-                     "graph": graph is not None})
-    ref = next((r["substep_ms"] for r in rows if r["model"] == "welded"), rows[0]["substep_ms"])
+                     "dofs_per_world": model.joint_dof_count // worlds, "step_ms": 1e3 * step_s,
+                     "substep_ms": 1e3 * step_s / phys.substeps,
+                     "capacity_overflows": int(phys.overflow_count.numpy()[0]), "graph": cuda})
+    ref = next((r["step_ms"] for r in rows if r["model"] == "welded"), rows[0]["step_ms"])
     for r in rows:
-        r["time_over_welded"] = r["substep_ms"] / ref
+        r["time_over_welded"] = r["step_ms"] / ref
     return rows
 
 
@@ -99,9 +90,9 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--device", default=None)
     p.add_argument("--worlds", type=int, default=32)
-    p.add_argument("--steps", type=int, default=40, help="substeps per timed block")
+    p.add_argument("--steps", type=int, default=4, help="control steps (of 10 substeps) per timed block")
     p.add_argument("--repeats", type=int, default=3)
-    p.add_argument("--warmup", type=int, default=20)
+    p.add_argument("--warmup", type=int, default=2, help="control steps before timing")
     p.add_argument("--models", default=",".join(MODELS), help=f"comma list of {', '.join(MODELS)}")
     p.add_argument("--out", default=None, help="write the rows as JSON here")
     args = p.parse_args(argv)
@@ -119,10 +110,12 @@ def main(argv=None) -> int:
     if args.out:
         with open(args.out, "w") as f:
             json.dump({"device": device, "rows": rows}, f, indent=2)
-    print(f"{'model':<10} {'worlds':>7} {'bodies':>7} {'dofs':>5} {'ms/substep':>11} {'time/welded':>12}")
+    print(f"{'model':<10} {'worlds':>7} {'bodies':>7} {'dofs':>5} {'ms/step':>9} {'ms/substep':>11} "
+          f"{'time/welded':>12} {'overflows':>10}")
     for r in rows:
         print(f"{r['model']:<10} {r['worlds']:>7} {r['bodies_per_world']:>7} {r['dofs_per_world']:>5} "
-              f"{r['substep_ms']:>11.3f} {r['time_over_welded']:>12.3f}")
+              f"{r['step_ms']:>9.3f} {r['substep_ms']:>11.3f} {r['time_over_welded']:>12.3f} "
+              f"{r['capacity_overflows']:>10}")
     return 0
 
 
