@@ -347,6 +347,14 @@ class SolverConfig:
     """MuJoCo solver iterations per substep."""
     ls_iterations: int = 10
     """MuJoCo line-search iterations per solver iteration."""
+    solver: str = "newton"
+    """MuJoCo's constraint solver: 'newton' (a Cholesky factorization per iteration, few iterations) or
+    'cg' (conjugate gradient: cheaper iterations, more of them)."""
+    tolerance: float = 1e-8
+    """MuJoCo's solver tolerance (its default): a world stops iterating when its cost improves by less.
+    A captured GPU substep iterates until the slowest world stops, so this bounds the step's cost."""
+    ls_tolerance: float = 0.01
+    """MuJoCo's line-search tolerance (its default)."""
     cone: str = "pyramidal"
     """Friction cone: 'pyramidal' or 'elliptic'."""
     integrator: str = "implicitfast"
@@ -364,7 +372,8 @@ class SolverConfig:
 
     def __post_init__(self):
         validate(self, substeps=at_least(1), iterations=at_least(1), ls_iterations=at_least(1),
-                 cone=one_of("pyramidal", "elliptic"),
+                 cone=one_of("pyramidal", "elliptic"), solver=one_of("newton", "cg"),
+                 tolerance=between(0.0, 1.0, lo_open=True), ls_tolerance=between(0.0, 1.0, lo_open=True),
                  integrator=one_of("euler", "rk4", "implicit", "implicitfast", "discrete"),
                  impratio=at_least(1.0), nconmax=at_least(1), njmax=at_least(1))
 

@@ -610,8 +610,9 @@ class MoveEnv:
         # were before the first reset and start the same episodes an eager env starts with, and
         # forget what the warm-up counted.
         self.resets.rng_counter.zero_()
-        for a in (self.episode.nan_count, self.physics.overflow_count, self.episode.reason_count):
+        for a in (self.episode.nan_count, self.episode.reason_count):
             a.zero_()
+        self.physics.clear_counters()
         self.clear_episode_stats()
         self.reset()
 
@@ -773,6 +774,7 @@ class MoveEnv:
             "nan_resets": int(self.episode.nan_count.numpy()[0]),
             "overflow_steps": int(overflow[0]),
             "solver_limit_steps": int(overflow[1]),
+            "solver_iterations": self.physics.iteration_stats(),
             "terminations": dict(zip(REASONS, counts[:-1].tolist(), strict=True)),
             "episodes": int(counts[-1]),
             "ik_residual_max": float(self.resets.ik_residual.numpy().max()),

@@ -134,12 +134,17 @@ def test_solver_sweep_applies_each_setting_and_reports_the_physics_checks(tmp_pa
             sweep.parse_settings(bad)
     out = tmp_path / "sweep.json"
     assert sweep.main(["--device", "cpu", "--settings", "4:4:4", "--no-throughput", "--clips", "1",
-                       "--drag-worlds", "2", "--out", str(out)]) == 0
-    row = json.loads(out.read_text())["rows"][0]
+                       "--drag-worlds", "2", "--variant", "two-iter:solver.iterations=2", "--out", str(out)]) == 0
+    row, variant = json.loads(out.read_text())["rows"]
     assert row["setting"] == "4:4:4" and row["drag"]["substeps"] == 4 and abs(row["drag"]["sim_dt"] - 0.0125) < 1e-9
     assert row["drag"]["commanded_speed"] == 0.25 and row["drag"]["chair_speed_mean"] > 0.0
     assert row["scripted"]["episodes"] == 1 and sum(row["scripted"]["ended_by"].values()) >= 1
     assert "throughput" not in row
+    it = row["scripted"]["solver_iterations"]  # the scripted episodes' solver work, per world and slowest world
+    assert 0.0 < it["world_mean"] <= it["substep_max_mean"] <= 4 and len(it["world_hist"]) == 5
+    # a variant's overrides come after the setting's: 2 iterations, the same 4 substeps
+    assert variant["variant"] == "two-iter" and variant["overrides"] == ["solver.iterations=2"]
+    assert variant["drag"]["substeps"] == 4 and len(variant["scripted"]["solver_iterations"]["world_hist"]) == 3
 
 
 def test_critic_probe_returns_and_fit(tmp_path):

@@ -99,6 +99,7 @@ def bench_case(mode, worlds, args, variant=("", ())):
         full()
     full_s = _time_blocks(full, device, args.steps, args.repeats)
     free1 = _free_memory(device)
+    iters = env.physics.iteration_stats()  # the warm-up and timed full steps (random actions)
 
     # the floor: the same solver, the same substeps, nothing else
     phys = env.physics
@@ -141,6 +142,7 @@ def bench_case(mode, worlds, args, variant=("", ())):
         "ratio_full_over_bare_time": full_s / bare_s,
         "stages_ms": {k: 1e3 * v for k, v in stages.items()},
         "overflow_steps": diag["overflow_steps"], "solver_limit_steps": diag["solver_limit_steps"],
+        "solver_iterations_mean": iters["world_mean"], "solver_iterations_substep_max_mean": iters["substep_max_mean"],
         "nconmax": env.nconmax, "njmax": env.njmax,
         "graph": env._graph is not None,
     }
@@ -361,13 +363,14 @@ def main(argv=None) -> int:
             json.dump(result, f, indent=2)
     print(f"\n{card}")
     print(f"{'mode':<4} {'variant':<14} {'worlds':>7} {'full steps/s':>13} {'bare steps/s':>13} {'full/bare time':>15} "
-          f"{'mem/world':>10} {'full/plain time':>16}")
+          f"{'mem/world':>10} {'full/plain time':>16} {'iters (slowest)':>16}")
     plain = {(r["mode"], r["worlds"]): r for r in rows if not r["variant"]}
     for r in rows:
         mem = f"{r['device_mem_per_world_kb']:.0f} KB" if "device_mem_per_world_kb" in r else "-"
         rel = r["full_ms"] / plain[(r["mode"], r["worlds"])]["full_ms"]
         print(f"{r['mode']:<4} {r['variant'] or '-':<14} {r['worlds']:>7} {r['full_steps_per_s']:>13,.0f} "
-              f"{r['bare_steps_per_s']:>13,.0f} {r['ratio_full_over_bare_time']:>15.2f} {mem:>10} {rel:>16.2f}")
+              f"{r['bare_steps_per_s']:>13,.0f} {r['ratio_full_over_bare_time']:>15.2f} {mem:>10} {rel:>16.2f} "
+              f"{r['solver_iterations_mean']:>7.2f} ({r['solver_iterations_substep_max_mean']:.2f})")
     for r in rows:
         if r["stages_ms"]:
             print(f"stages {r['mode']} {r['variant'] or '-'} {r['worlds']}: " + ", ".join(f"{k} {v:.3f} ms" for k, v in r["stages_ms"].items()))

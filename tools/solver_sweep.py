@@ -3,6 +3,7 @@
 
     python tools/solver_sweep.py --device cpu --settings 10:10:10,5:10:10,5:5:5 --no-throughput   # physics only
     python tools/solver_sweep.py --device cuda:0 --settings 10:10:10,5:5:5 --worlds 4096 --out sweep.json
+    python tools/solver_sweep.py --device cpu --settings 10:10:10 --variant cg:solver.solver=cg --no-throughput
 
 A setting ``S:I:L`` is ``solver.substeps=S``, ``solver.iterations=I``, ``solver.ls_iterations=L``
 (the 20 Hz control step is split into S substeps). For each setting:
@@ -16,6 +17,12 @@ A setting ``S:I:L`` is ``solver.substeps=S``, ``solver.iterations=I``, ``solver.
 * **throughput** (meaningful on a GPU): ``tools/bench.py``'s full and bare env-steps/s at ``--worlds``,
   with the solver's iteration-limit and capacity-overflow counts.
 
+``--variant NAME:KEY=VALUE[,...]`` adds, for every setting, a row with those EnvConfig overrides too
+(another solver, tolerance, cone...). Every physics row also reports the solver iterations the scripted
+tracker's episodes took: the mean per world and substep, and the mean of each substep's slowest world,
+which is what one captured GPU substep iterates (MuJoCo-Warp loops until its last world converges), so
+the CPU predicts what a setting saves on the card before any GPU time is spent.
+
 The table it prints is the sweep of ``docs/measurements.md`` ("Solver budget"). Settings that change the
 physics are judged by the checks against the default ``10:10:10`` row of the same run.
 """
@@ -24,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import itertools
 import json
 import pathlib
 import sys
@@ -77,28 +85,30 @@ def drag_check(cfg, *, speed: float = 0.25, seconds: float = 2.5) -> dict:
         env.close()
 
 
-def physics(setting, args) -> dict:
+def physics(setting, args, extra=()) -> dict:
     from robotmover.config import EnvConfig, override
     from robotmover.train.evaluate import evaluate
 
     base = override(EnvConfig(device=args.device, object=args.object, num_envs=args.drag_worlds, seed=7),
-                    setting_overrides(setting, args.set))
+                    setting_overrides(setting, [*args.set, *extra]))
     out = {"drag": drag_check(base)}
     summary = evaluate(agent="scripted", env_config=base, clips=args.clips, seeds=args.seeds, device=args.device)
     out["scripted"] = {k: summary[k] for k in ("tracking_score_mean", "tracking_score_std", "ended_by",
                                                   "max_tilt_deg_mean", "episodes")}
+    out["scripted"]["solver_iterations"] = summary["physics"]["solver_iterations"]
     return out
 
 
-def throughput(setting, args) -> dict:
+def throughput(setting, args, extra=()) -> dict:
     sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
     from bench import bench_case
 
-    ns = argparse.Namespace(device=args.device, object=args.object, set=setting_overrides(setting, args.set),
+    ns = argparse.Namespace(device=args.device, object=args.object, set=setting_overrides(setting, [*args.set, *extra]),
                             warmup=3, steps=args.steps, repeats=args.repeats, no_stages=True)
     row = bench_case("sd" if args.mode == "sd" else "fd", args.worlds, ns)
     return {k: row[k] for k in ("full_steps_per_s", "bare_steps_per_s", "ratio_full_over_bare_time",
-                                "overflow_steps", "solver_limit_steps", "worlds")} | \
+                                "overflow_steps", "solver_limit_steps", "solver_iterations_mean",
+                                "solver_iterations_substep_max_mean", "worlds")} | \
         ({"device_mem_per_world_kb": row["device_mem_per_world_kb"]} if "device_mem_per_world_kb" in row else {})
 
 
@@ -118,33 +128,42 @@ def main(argv=None) -> int:
     p.add_argument("--no-physics", action="store_true", help="throughput only")
     p.add_argument("--no-throughput", action="store_true", help="physics checks only (e.g. on a CPU)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="EnvConfig override for all")
+    p.add_argument("--variant", action="append", default=[], metavar="NAME:KEY=VALUE[,...]",
+                   help="for every setting, also a row with these EnvConfig overrides (e.g. cg:solver.solver=cg)")
     p.add_argument("--out", default=None, help="write the results as JSON here")
     args = p.parse_args(argv)
     settings = parse_settings(args.settings)
+    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+    from bench import parse_variant
+
+    variants = [("", ()), *(parse_variant(v) for v in args.variant)]
     if args.no_physics and args.no_throughput:
         p.error("--no-physics and --no-throughput leave nothing to measure")
     from robotmover.runtime import init_warp
 
     args.device = init_warp(args.device)
     rows = []
-    for setting in settings:
-        row = {"setting": ":".join(map(str, setting)), "substeps": setting[0], "iterations": setting[1],
-               "ls_iterations": setting[2]}
+    for setting, (name, extra) in itertools.product(settings, variants):
+        row = {"setting": ":".join(map(str, setting)), "variant": name, "overrides": list(extra),
+               "substeps": setting[0], "iterations": setting[1], "ls_iterations": setting[2]}
         if not args.no_physics:
-            row.update(physics(setting, args))
+            row.update(physics(setting, args, extra))
         if not args.no_throughput:
-            row["throughput"] = throughput(setting, args)
+            row["throughput"] = throughput(setting, args, extra)
         rows.append(row)
         print(json.dumps(row), flush=True)
         if args.out:  # after every row: a call cut short keeps what it measured
             pathlib.Path(args.out).write_text(json.dumps({"device": args.device, "rows": rows}, indent=2))
-    print(f"\n{'S:I:L':<9} {'drag m/s':>9} {'tilt':>6} {'held':>5} {'scripted':>9} {'tipped':>7} {'dropped':>8} "
-          f"{'full/s':>10} {'bare/s':>10} {'limit':>7}")
+    print(f"\n{'S:I:L':<9} {'variant':<12} {'drag m/s':>9} {'tilt':>6} {'held':>5} {'scripted':>9} {'tipped':>7} "
+          f"{'dropped':>8} {'iters':>6} {'slowest':>8} {'full/s':>10} {'bare/s':>10} {'limit':>7}")
     for r in rows:
         d, s, t = r.get("drag", {}), r.get("scripted", {}), r.get("throughput", {})
-        print(f"{r['setting']:<9} {d.get('chair_speed_mean', float('nan')):9.3f} {d.get('max_tilt_deg', float('nan')):6.1f} "
+        it = s.get("solver_iterations", {})
+        print(f"{r['setting']:<9} {r['variant'] or '-':<12} {d.get('chair_speed_mean', float('nan')):9.3f} "
+              f"{d.get('max_tilt_deg', float('nan')):6.1f} "
               f"{str(d.get('contact_held', '-')):>5} {s.get('tracking_score_mean', float('nan')):9.3f} "
               f"{s.get('ended_by', {}).get('tipped', '-'):>7} {s.get('ended_by', {}).get('dropped', '-'):>8} "
+              f"{it.get('world_mean', float('nan')):6.2f} {it.get('substep_max_mean', float('nan')):8.2f} "
               f"{t.get('full_steps_per_s', float('nan')):10,.0f} {t.get('bare_steps_per_s', float('nan')):10,.0f} "
               f"{t.get('solver_limit_steps', '-'):>7}")
     return 0

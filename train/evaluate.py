@@ -118,6 +118,10 @@ def summarize(stats: dict, env, clip: np.ndarray, *, clips: int, seeds: int, **h
             for i, (n, s, a, le, h, r, t) in enumerate(zip(names, scores, stats["score_alive"], stats["steps"],
                                                            stats["horizon"], reasons, stats["max_tilt"]))],
         "device": env.wp_device,
+        # the physics of these episodes (steps after a world's first episode included): capacity
+        # overflows and MuJoCo's solver iterations (kernels.physics.Physics.iteration_stats)
+        "physics": {k: v for k, v in env.diagnostics().items()
+                    if k in ("overflow_steps", "solver_limit_steps", "solver_iterations")},
     }
 
 
