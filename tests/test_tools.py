@@ -233,3 +233,23 @@ def test_aot_cache_writes_cubins_where_a_cuda_load_looks_and_skips_unlaunched_mo
     assert (folder / f"{ident}.sm90.cubin").stat().st_size > 0
     assert (folder / f"{ident}.meta").is_file()
     assert not (tmp_path / "cache" / idle.get_module_identifier()).exists()
+
+
+def test_physics_profile_splits_the_substep_into_mujoco_stages(tmp_path, capsys):
+    """tools/physics_profile.py: the tree has Newton's step, MuJoCo-Warp's step, its collision and its solver;
+    a child never takes longer than its parent; the CPU tracer leaves MuJoCo-Warp's warp module as it was."""
+    from mujoco_warp._src import warp_util
+
+    prof = _load("physics_profile")
+    before = warp_util.wp
+    out = tmp_path / "p.json"
+    assert prof.main(["--device", "cpu", "--worlds", "2", "--steps", "1", "--warm", "1", "--out", str(out)]) == 0
+    assert warp_util.wp is before
+    res = json.loads(out.read_text())
+    ms = {r["stage"]: r["ms"] for r in res["stages"]}
+    assert {"newton", "newton/step", "newton/step/forward/solve", "newton/step/forward/fwd_position/collision"} <= set(ms)
+    assert res["substep_ms"] == ms["newton"] > 0 and res["timing"] == "host clock"
+    for path, t in ms.items():
+        if "/" in path:
+            assert t <= ms[path.rsplit("/", 1)[0]] * (1 + 1e-6) + 1e-6, path
+    assert "collision" in capsys.readouterr().out
