@@ -352,7 +352,8 @@ class SolverConfig:
     'cg' (conjugate gradient: cheaper iterations, more of them)."""
     tolerance: float = 1e-8
     """MuJoCo's solver tolerance (its default): a world stops iterating when its cost improves by less.
-    A captured GPU substep iterates until the slowest world stops, so this bounds the step's cost."""
+    Loosening it to 1e-4 barely shortens the solve here (docs/measurements.md, "What a captured substep
+    iterates"): worlds stop on a converged active set, and the iteration cap binds."""
     ls_tolerance: float = 0.01
     """MuJoCo's line-search tolerance (its default)."""
     cone: str = "pyramidal"
