@@ -353,7 +353,7 @@ class SolverConfig:
     tolerance: float = 1e-8
     """MuJoCo's solver tolerance (its default): a world stops iterating when its cost improves by less.
     Loosening it to 1e-4 barely shortens the solve here (docs/measurements.md, "What a captured substep
-    iterates"): worlds stop on a converged active set, and the iteration cap binds."""
+    iterates"): the threshold is not what stops most worlds, and the iteration cap binds."""
     ls_tolerance: float = 0.01
     """MuJoCo's line-search tolerance (its default)."""
     cone: str = "pyramidal"
