@@ -86,6 +86,7 @@ def profile(worlds: int = 4, *, steps: int = 2, warm: int = 3, device: str = "cp
         for _ in range(warm):
             env.step(torch.zeros(env.num_envs, env.num_actions, device=env.torch_device))
         phys = env.physics
+        states = phys.state0, phys.state1  # the pair the env's own graph was captured on
         newton_step = warp_util.event_scope(phys.solver.step, "newton")
 
         def substep():
@@ -108,8 +109,7 @@ def profile(worlds: int = 4, *, steps: int = 2, warm: int = 3, device: str = "cp
                     substep()
                 total = _flatten(tracer.trace())
                 per_step = [{k: v / steps for k, v in total.items()}]
-        if steps % 2:  # the capture swapped the states once more than the replays ran: put them back
-            phys.state0, phys.state1 = phys.state1, phys.state0
+        phys.state0, phys.state1 = states
         stages = {k: statistics.median(s[k] for s in per_step) for k in per_step[0]}
     finally:
         env.close()

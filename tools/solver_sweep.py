@@ -99,10 +99,18 @@ def physics(setting, args, extra=()) -> dict:
     return out
 
 
-def throughput(setting, args, extra=()) -> dict:
-    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-    from bench import bench_case
+def _bench():
+    """tools/bench.py, whose benchmark and --variant parsing this sweep shares (tools/ onto the path once)."""
+    here = str(pathlib.Path(__file__).resolve().parent)
+    if here not in sys.path:
+        sys.path.insert(0, here)
+    import bench
 
+    return bench
+
+
+def throughput(setting, args, extra=()) -> dict:
+    bench_case = _bench().bench_case
     ns = argparse.Namespace(device=args.device, object=args.object, set=setting_overrides(setting, [*args.set, *extra]),
                             warmup=3, steps=args.steps, repeats=args.repeats, no_stages=True)
     row = bench_case("sd" if args.mode == "sd" else "fd", args.worlds, ns)
@@ -133,10 +141,7 @@ def main(argv=None) -> int:
     p.add_argument("--out", default=None, help="write the results as JSON here")
     args = p.parse_args(argv)
     settings = parse_settings(args.settings)
-    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-    from bench import parse_variant
-
-    variants = [("", ()), *(parse_variant(v) for v in args.variant)]
+    variants = [("", ()), *(_bench().parse_variant(v) for v in args.variant)]
     if args.no_physics and args.no_throughput:
         p.error("--no-physics and --no-throughput leave nothing to measure")
     from robotmover.runtime import init_warp
