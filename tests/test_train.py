@@ -522,3 +522,40 @@ def test_resume_from_a_chosen_checkpoint_cuts_the_curve_back_to_it(tmp_path):
     assert load_checkpoint(run.latest)["iteration"] == 3
     assert main(["train", "--resume", str(run.dir), "--checkpoint", str(tmp_path / "elsewhere" / "model_0.pt")]) == 2
     assert main(["train", "--checkpoint", "model_0.pt", "--device", "cpu"]) == 2
+
+
+@pytest.mark.parametrize("schedule", ["adaptive", "fixed"])
+def test_progress_records_each_updates_mean_rate_and_how_far_it_moved_the_policy(tmp_path, schedule):
+    """UpdateWatch: ``learning_rate_mean`` is the mean rate of the update's optimizer steps (the
+    adaptive schedule changes it at every minibatch); ``policy_kl`` is KL(rollout policy || updated
+    policy) over the rollout batch, checked against a float64 numpy KL of the same batch."""
+    from robotmover.env import MoveEnv
+    from robotmover.train.runner import make_runner
+
+    env = MoveEnv(EnvConfig(num_envs=4, device="cpu", seed=int(np.random.default_rng().integers(1000))))
+    ppo = PPOConfig(num_steps_per_env=6, hidden_dims=(32, 32), num_learning_epochs=3, num_mini_batches=2,
+                    schedule=schedule, learning_rate=3e-3, obs_normalization=False)
+    runner = make_runner(env, ppo, log_dir=str(tmp_path), device="cpu")
+    applied = []
+    runner.alg.optimizer.register_step_pre_hook(lambda opt, a, k: applied.append(opt.param_groups[0]["lr"]))
+    runner.learn(num_learning_iterations=1)
+    got = runner.update_watch.take()
+    assert len(applied) == 6
+    assert got["lr_mean"] == pytest.approx(np.mean(applied), rel=1e-12)
+    if schedule == "fixed":
+        assert applied == [3e-3] * 6
+    st, actor = runner.alg.storage, runner.alg.actor
+    old_mean, old_std = (p.flatten(0, 1).double().numpy() for p in st.distribution_params)
+    with torch.inference_mode():
+        obs = st.observations.flatten(0, 1)
+        new_mean = actor.mlp(actor.get_latent(obs)).double().numpy()
+        new_std = np.broadcast_to(actor.output_std.double().numpy(), new_mean.shape)  # a parameter: state-free
+    kl = (np.log(new_std / old_std) + (old_std ** 2 + (old_mean - new_mean) ** 2) / (2 * new_std ** 2) - 0.5).sum(-1)
+    assert kl.mean() > 0, "the update moved the policy"
+    assert got["kl"] == pytest.approx(kl.mean(), rel=1e-4, abs=1e-9)
+    assert np.isnan(runner.update_watch.take()["kl"]), "taken once"
+
+
+def test_progress_rows_carry_the_update_figures(trained):
+    rows = trained.read_progress()
+    assert all(np.isfinite(r["learning_rate_mean"]) and r["policy_kl"] >= 0 for r in rows), rows

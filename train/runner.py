@@ -239,7 +239,60 @@ def make_runner(env, ppo: PPOConfig, log_dir: str | None, device: str, *, quiet:
     with contextlib.redirect_stdout(io.StringIO()) if quiet else contextlib.nullcontext():
         runner = RobotMoverRunner(vec, cfg, log_dir=log_dir, device=device)
     _scale_actor_head(runner.alg.actor, ppo.actor_head_init_scale)  # a resume overwrites it with its weights
+    runner.update_watch = UpdateWatch(runner.alg)
     return runner
+
+
+class UpdateWatch:
+    """What one PPO update did to the policy, measured on the update's own batch (progress.csv).
+
+    ``learning_rate``, as rsl-rl logs it, is the rate left after the update's last minibatch: the
+    adaptive schedule changes the rate at every minibatch step, against the KL accumulated since the
+    rollout, so within one update the rate rises while the policy is near the rollout's and falls once
+    it has moved; the logged value is the low end of that saw-tooth. This records, per update:
+
+    - ``lr_mean``: the mean learning rate of the update's optimizer steps;
+    - ``kl``: the mean KL divergence KL(rollout policy || updated policy) over the whole rollout
+      batch, after the last step: how far the update moved the policy, under either schedule.
+
+    The KL is taken where PPO updates the observation normalizer (after its last step, before the
+    normalizer changes), from the rollout's stored distribution parameters; the forward pass draws
+    no random numbers.
+    """
+
+    def __init__(self, alg):
+        self.alg = alg
+        self.lrs: list[float] = []
+        self.kl = float("nan")
+        self.lr_mean = float("nan")
+        alg.optimizer.register_step_pre_hook(self._on_step)
+        actor = alg.actor
+        self._update_normalization = actor.update_normalization
+        actor.update_normalization = self._on_update_end
+
+    def _on_step(self, optimizer, args, kwargs) -> None:
+        self.lrs.append(float(optimizer.param_groups[0]["lr"]))
+
+    def _on_update_end(self, obs) -> None:
+        import torch
+
+        alg, actor = self.alg, self.alg.actor
+        self.lr_mean = float(np.mean(self.lrs)) if self.lrs else float("nan")
+        self.lrs = []
+        old = alg.storage.distribution_params
+        if old is not None:
+            with torch.inference_mode():
+                actor.distribution.update(actor.mlp(actor.get_latent(obs)))
+                new = actor.output_distribution_params
+                flat_old = tuple(p.flatten(0, 1) for p in old)
+                self.kl = float(actor.get_kl_divergence(flat_old, new).mean())
+        self._update_normalization(obs)
+
+    def take(self) -> dict[str, float]:
+        """The latest update's figures (then NaN until the next update)."""
+        out = {"lr_mean": self.lr_mean, "kl": self.kl}
+        self.kl = self.lr_mean = float("nan")
+        return out
 
 
 def _scale_actor_head(actor, scale: float) -> None:
@@ -382,6 +435,8 @@ class _Progress:
         ended = {k: v - self.ended_seen.get(k, 0) for k, v in now.items()}
         self.ended_seen = now
         episodes = ended.pop("episodes")
+        watch = getattr(self.runner, "update_watch", None)
+        upd = watch.take() if watch is not None else {"lr_mean": float("nan"), "kl": float("nan")}
         row = {
             "iteration": it, "wall_s": round(self.elapsed_before + time.time() - self.started, 2),
             "steps_per_s": round(self.steps_per_iter * self.world / max(collect + learn, 1e-9), 1),
@@ -390,6 +445,7 @@ class _Progress:
             "episode_length_s": s.get("Train/mean_episode_length", float("nan")) * self.env.dt,
             "tracking_score": track, "tracking_score_alive": value("Metrics/tracking_score_alive"),
             "learning_rate": s.get("Loss/learning_rate", float("nan")),
+            "learning_rate_mean": upd["lr_mean"], "policy_kl": upd["kl"],
             "action_std": s.get("Policy/mean_std", float("nan")),
             "nan_resets": diag["nan_resets"], "overflow_steps": diag["overflow_steps"],
             "episodes": episodes, **{f"ended_{k}": v for k, v in ended.items()},
@@ -403,6 +459,8 @@ class _Progress:
             writer.add_scalar("Metrics/tracking_score_iteration", track, it)
             for k, v in ended.items():
                 writer.add_scalar(f"Episode_Termination/{k}", v / max(episodes, 1), it)
+            writer.add_scalar("Loss/learning_rate_mean", upd["lr_mean"], it)
+            writer.add_scalar("Policy/kl", upd["kl"], it)
             writer.add_scalar("Env/nan_resets", diag["nan_resets"], it)
             writer.add_scalar("Env/overflow_steps", diag["overflow_steps"], it)
         done_here = it + 1 - self.start_it
