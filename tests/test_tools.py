@@ -253,3 +253,24 @@ def test_physics_profile_splits_the_substep_into_mujoco_stages(tmp_path, capsys)
         if "/" in path:
             assert t <= ms[path.rsplit("/", 1)[0]] * (1 + 1e-6) + 1e-6, path
     assert "collision" in capsys.readouterr().out
+
+
+def test_kl_probe_records_the_adaptive_rule_step_by_step():
+    """tools/kl_probe.py: one KL and one applied rate per minibatch step; each rate follows rsl-rl's
+    adaptive rule from the one before and that step's KL (/1.5 above 2 x desired_kl, x1.5 below half
+    of it, within [1e-5, 1e-2]); the update's mean rate and final KL are progress.csv's figures."""
+    rows = _load("kl_probe").probe(4, 2, sets=["ppo.num_steps_per_env=6", "ppo.hidden_dims=32,32",
+                                               "ppo.num_learning_epochs=3", "ppo.num_mini_batches=2",
+                                               "ppo.learning_rate=3e-3", "ppo.desired_kl=0.002"])
+    assert len(rows) == 2
+    lr = 3e-3
+    for r in rows:
+        assert len(r["kl"]) == len(r["lr"]) == 6 and r["kl"][0] == 0.0, "the first step starts at the rollout's policy"
+        for kl, applied in zip(r["kl"], r["lr"]):
+            if kl > 2 * 0.002:
+                lr = max(1e-5, lr / 1.5)
+            elif 0.0 < kl < 0.002 / 2:
+                lr = min(1e-2, lr * 1.5)
+            assert applied == pytest.approx(lr, rel=1e-12), r
+        assert r["lr_logged"] == pytest.approx(lr, rel=1e-9)
+        assert r["lr_mean"] == pytest.approx(sum(r["lr"]) / 6, rel=1e-12) and r["policy_kl"] > 0
