@@ -28,12 +28,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 def probe(worlds: int, iterations: int, *, device: str = "cpu", sets=(), seed: int = 0) -> list[dict]:
     from robotmover.config import EnvConfig, override
-    from robotmover.train.config import PPOConfig, TrainConfig
     from robotmover.env import MoveEnv
+    from robotmover.train.config import PPOConfig, TrainConfig
     from robotmover.train.runner import _seed_everything, make_runner
 
-    cfg = override(TrainConfig(env=EnvConfig(num_envs=worlds, device=device, seed=seed), ppo=PPOConfig()),
-                         list(sets))
+    cfg = override(TrainConfig(env=EnvConfig(num_envs=worlds, device=device, seed=seed), ppo=PPOConfig()), list(sets))
     _seed_everything(seed)
     env = MoveEnv(cfg.env)
     runner = make_runner(env, cfg.ppo, log_dir=tempfile.mkdtemp(prefix="kl_probe-"), device=str(env.torch_device))
