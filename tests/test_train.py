@@ -541,7 +541,7 @@ def test_progress_records_each_updates_mean_rate_and_how_far_it_moved_the_policy
     runner.learn(num_learning_iterations=1)
     got = runner.update_watch.take()
     assert len(applied) == 6
-    assert got["lr_mean"] == pytest.approx(np.mean(applied), rel=1e-12)
+    assert got["lrs"] == applied and got["lr_mean"] == pytest.approx(np.mean(applied), rel=1e-12)
     if schedule == "fixed":
         assert applied == [3e-3] * 6
     st, actor = runner.alg.storage, runner.alg.actor

@@ -38,7 +38,6 @@ def probe(worlds: int, iterations: int, *, device: str = "cpu", sets=(), seed: i
     runner = make_runner(env, cfg.ppo, log_dir=tempfile.mkdtemp(prefix="kl_probe-"), device=str(env.torch_device))
     alg = runner.alg
     kls: list[float] = []
-    lrs: list[float] = []
     get_kl = alg.actor.get_kl_divergence
 
     def recording_kl(old, new):
@@ -47,7 +46,6 @@ def probe(worlds: int, iterations: int, *, device: str = "cpu", sets=(), seed: i
         return out
 
     alg.actor.get_kl_divergence = recording_kl
-    alg.optimizer.register_step_pre_hook(lambda opt, args, kwargs: lrs.append(float(opt.param_groups[0]["lr"])))
     update = alg.update
     rows: list[dict] = []
     started = [time.time()]
@@ -55,10 +53,11 @@ def probe(worlds: int, iterations: int, *, device: str = "cpu", sets=(), seed: i
 
     def recording_update():
         kls.clear()
-        lrs.clear()
-        result = update()  # UpdateWatch's own KL, after the last step, goes through recording_kl too: cut
+        result = update()
         watch = runner.update_watch.take()
+        lrs = watch["lrs"]  # the rate each step applied (UpdateWatch records them)
         rows.append({"worlds": worlds, "iteration": len(rows), "schedule": cfg.ppo.schedule,
+                     # UpdateWatch's own KL, after the last step, went through recording_kl too: cut it
                      "kl": kls[:len(lrs)], "lr": list(lrs),
                      "lr_logged": alg.learning_rate, "lr_mean": watch["lr_mean"], "policy_kl": watch["kl"],
                      "s": round(time.time() - started[0], 1)})

@@ -251,7 +251,7 @@ class UpdateWatch:
     rollout, so within one update the rate rises while the policy is near the rollout's and falls once
     it has moved; the logged value is the low end of that saw-tooth. This records, per update:
 
-    - ``lr_mean``: the mean learning rate of the update's optimizer steps;
+    - ``lrs``: the learning rate of each of the update's optimizer steps, and ``lr_mean``, their mean;
     - ``kl``: the mean KL divergence KL(rollout policy || updated policy) over the whole rollout
       batch, after the last step: how far the update moved the policy, under either schedule.
 
@@ -263,6 +263,7 @@ class UpdateWatch:
     def __init__(self, alg):
         self.alg = alg
         self.lrs: list[float] = []
+        self.last_lrs: list[float] = []
         self.kl = float("nan")
         self.lr_mean = float("nan")
         alg.optimizer.register_step_pre_hook(self._on_step)
@@ -278,7 +279,7 @@ class UpdateWatch:
 
         alg, actor = self.alg, self.alg.actor
         self.lr_mean = float(np.mean(self.lrs)) if self.lrs else float("nan")
-        self.lrs = []
+        self.last_lrs, self.lrs = self.lrs, []
         old = alg.storage.distribution_params
         if old is not None:
             with torch.inference_mode():
@@ -290,8 +291,9 @@ class UpdateWatch:
 
     def take(self) -> dict[str, float]:
         """The latest update's figures (then NaN until the next update)."""
-        out = {"lr_mean": self.lr_mean, "kl": self.kl}
+        out = {"lr_mean": self.lr_mean, "kl": self.kl, "lrs": self.last_lrs}
         self.kl = self.lr_mean = float("nan")
+        self.last_lrs = []
         return out
 
 
