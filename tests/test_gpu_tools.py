@@ -52,3 +52,23 @@ def test_bundle_trim_drops_what_training_never_imports_and_keeps_the_rest(tmp_pa
         assert (out / rel).read_bytes() == (site / rel).read_bytes(), rel
     for rel in drop:
         assert not (out / rel).exists(), rel
+
+
+def test_bundle_split_warns_when_a_part_and_the_tree_pass_a_calls_64_mib(tmp_path):
+    files = subprocess.run(["git", "-C", str(ROOT), "ls-files", "-z"], capture_output=True, check=True).stdout
+    tree = sum((ROOT / f).stat().st_size for f in files.decode().split("\0") if f and (ROOT / f).exists())
+    room = 64 * 1048576 - tree  # the largest part a call can carry beside the tree
+    (tmp_path / "p1").mkdir()
+    (tmp_path / "p2").mkdir()
+    (tmp_path / "p1" / "part.00").write_bytes(bytes(room + 1))  # one part that does not fit ...
+    (tmp_path / "p2" / "part.01").write_bytes(bytes(100))        # ... and a last one that does
+    res = subprocess.run(["bash", str(ROOT / "tools/gpu_bundle_split.sh"), str(tmp_path), str(room + 1)],
+                         capture_output=True, text=True, env={**os.environ, "LC_ALL": "C"})
+    assert res.returncode == 0, res.stderr
+    warned = [line for line in res.stderr.splitlines() if line.startswith("warning:")]
+    assert len(warned) == 1 and "b1/part.00" in warned[0]
+    for f in tmp_path.glob("b*/part.*"):  # the room is exact: one byte less fits
+        f.unlink()
+    res = subprocess.run(["bash", str(ROOT / "tools/gpu_bundle_split.sh"), str(tmp_path), str(room)],
+                         capture_output=True, text=True, env={**os.environ, "LC_ALL": "C"})
+    assert res.returncode == 0 and "warning:" not in res.stderr, res.stderr

@@ -4,11 +4,15 @@
 # the tracked tree is ~15.5 MiB and the last call also carries the Warp kernel cache (3.9 MiB as
 # tools/warp_aot_cache.py builds it; ~21 MiB as a device packs its own).
 #   tools/gpu_bundle_split.sh [.gpu-bundle] [45M]   ->  b1/part.00 b2/part.01 b3/part.02 (same bytes)
-#   TRIM=1 tools/gpu_bundle_split.sh .gpu-bundle 47M  ->  b1, b2 only: first repacks the bundle without what a
+#   TRIM=1 tools/gpu_bundle_split.sh .gpu-bundle 41M  ->  b1, b2, b3: first repacks the bundle without what a
 #       training run never imports (MuJoCo's Studio GUI and Filament renderer, Newton's examples, test files),
-#       92.3 -> 86.4 MiB, so that two calls carry it (b1 + tree, b2 + tree + kernel cache, each under 64 MiB)
+#       92.3 -> 86.4 MiB. Each call carries one part beside the tracked tree, under 64 MiB in all: with the
+#       tree at 15.5 MiB, 47M cut it into two calls; the tree is 20.6 MiB since docs/results/ holds the CPU
+#       policies of 2026-12-21, so 41M and three calls (b1 41, b2 41, b3 4.4 MiB + the kernel cache).
+#       The split warns when a part and the tracked tree together pass 64 MiB.
 set -euo pipefail
 dir=${1:-.gpu-bundle}; size=${2:-45M}
+root=$(git -C "$(dirname "$0")" rev-parse --show-toplevel 2>/dev/null || true)
 cd "$dir"
 tmp=$(mktemp -d .split.XXXX)
 src=(p1/part.* p2/part.*)
@@ -32,3 +36,10 @@ else
   [[ $(cat p1/part.* p2/part.* | md5sum) == $(cat b*/part.* | md5sum) ]] || { echo "split differs" >&2; exit 1; }
 fi
 du -sh b* | tr '\t' ' '
+if [[ -n $root ]]; then  # a part travels beside the tracked tree: together at most 64 MiB per call
+  tree=$(git -C "$root" ls-files -z | (cd "$root" && xargs -0 stat -c %s 2>/dev/null) | awk '{s+=$1} END {print s+0}')
+  for f in b*/part.*; do
+    (( $(stat -c %s "$f") + tree > 64 * 1048576 )) && echo "warning: $f and the tracked tree ($(( tree / 1048576 )) MiB) pass a call's 64 MiB: split smaller" >&2
+  done
+fi
+exit 0
