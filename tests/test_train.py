@@ -176,6 +176,34 @@ def test_eval_and_compare_cli(trained, tmp_path, capsys):
     assert main(["compare", str(tmp_path / "nothing")]) == 2
 
 
+def test_eval_on_another_demonstration_file_scores_its_clips_and_keeps_the_runs_own_eval(trained, tmp_path, capsys):
+    """`eval --demos FILE` scores the checkpoint on FILE's clips (here another generator seed: clips it
+    never trained on, all of them with --split all), writes eval-<stem>.json beside, not over, the run's
+    own eval.json, and names a missing file or another category's."""
+    from robotmover.demos import default_reference_bank, load_reference_bank
+
+    unseen = tmp_path / "unseen.npz"
+    assert main(["demos", "generate", "--count", "3", "--seed", "7", "--out", str(unseen)]) == 0
+    bank, own = load_reference_bank(unseen), default_reference_bank("chair")
+    assert bank.clip_names[0] == own.clip_names[0], "the names repeat across seeds: only the file tells them apart"
+    assert not np.allclose(bank.obj_pos[bank.clip_slice(0)][:50], own.obj_pos[own.clip_slice(0)][:50]), \
+        "the other seed's first clip differs from the training set's"
+    out = tmp_path / "ev"
+    assert main(["eval", "--checkpoint", str(trained.dir), "--demos", str(unseen), "--split", "all",
+                 "--clips", "3", "--seeds", "1", "--out", str(out)]) == 0
+    assert not (out / "eval.json").exists()
+    ev = json.loads((out / "eval-unseen.json").read_text())
+    assert ev["demos"] == str(unseen) and ev["split"] == "all" and ev["episodes"] == 3
+    assert sorted(e["clip"] for e in ev["episodes_detail"]) == sorted(bank.clip_names)
+    assert main(["eval", "--checkpoint", str(trained.dir), "--demos", str(tmp_path / "none.npz"),
+                 "--device", "cpu", "--out", str(out)]) == 2
+    assert "none.npz" in capsys.readouterr().err
+    table = tmp_path / "table.npz"
+    assert main(["demos", "generate", "--object", "table", "--count", "2", "--out", str(table)]) == 0
+    assert main(["eval", "--checkpoint", str(trained.dir), "--demos", str(table), "--out", str(out)]) == 2
+    assert "table demonstrations" in capsys.readouterr().err
+
+
 def test_compare_draws_time_to_score_curves_from_the_reported_runs(trained, tmp_path, capsys):
     """`compare --curves` plots each run's held-out quick evaluations (progress.csv's eval_score) against
     steps and wall time; a run that never made one is refused by name, before any image is written."""

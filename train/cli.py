@@ -134,6 +134,9 @@ def register(subparsers) -> None:
     e.add_argument("--clips", type=int, default=10, help="reference clips, >= 1")
     e.add_argument("--seeds", type=int, default=5, help="noise seeds per clip, >= 1")
     e.add_argument("--object", default=None, help="evaluate on another object (e.g. a diverse-object variant)")
+    e.add_argument("--demos", default=None, metavar="FILE",
+                   help="score on another demonstration file (.npz, or a named set) instead of the one trained on, "
+                        "e.g. clips of another generator seed (`demos generate --seed 1`), all unseen: use --split all")
     e.add_argument("--device", default=None)
     e.add_argument("--out", default=None, help="output folder (default: the run folder)")
     e.set_defaults(func=_eval)
@@ -381,15 +384,17 @@ def _eval(args) -> int:
     if args.agent is None:
         load_checkpoint(args.checkpoint)
         summary = evaluate(args.checkpoint, clips=args.clips, seeds=args.seeds, device=args.device,
-                           object_name=args.object, split=args.split)
+                           object_name=args.object, split=args.split, demos=args.demos)
     else:
         from robotmover.config import EnvConfig, override
 
         env_cfg = override(EnvConfig(object=args.object or "chair", mode=args.mode or "sd"), args.set)
         summary = evaluate(agent=args.agent, env_config=env_cfg, clips=args.clips, seeds=args.seeds,
-                           device=args.device, split=args.split)
+                           device=args.device, split=args.split, demos=args.demos)
     out.mkdir(parents=True, exist_ok=True)
     suffix = f"-{args.object}" if args.object and args.agent is None else ""
+    if args.demos is not None:  # eval-<demos>.json: never over the run's own evaluation
+        suffix += f"-{pathlib.Path(args.demos).stem}"
     text = json.dumps(summary, indent=2).encode()
     atomic_write(out / f"eval{suffix}.json", lambda f: f.write(text))
     plot_evaluation(summary, out / f"eval{suffix}.png")

@@ -127,15 +127,18 @@ def summarize(stats: dict, env, clip: np.ndarray, *, clips: int, seeds: int, **h
 
 def evaluate(checkpoint=None, *, agent: str | None = None, env_config=None, clips: int = 10, seeds: int = 5,
              device: str | None = None, seed: int = 1000, object_name: str | None = None,
-             split: str = "eval") -> dict:
+             split: str = "eval", demos: str | None = None) -> dict:
     """Tracking score of a policy on ``clips`` reference clips x ``seeds`` noise seeds, all at once.
 
     The policy is ``checkpoint``'s actor, or a scripted ``agent`` (``zero``, ``scripted``,
     ``random``; :mod:`robotmover.agents`) in ``env_config`` (default: the default EnvConfig). Each
     (clip, seed) pair is one world: the same clip with independently drawn initial noise, mass and
     friction; each world's first episode is scored (:func:`run_episodes`). ``split`` picks the
-    clips: the held-out ``eval`` clips (default), the ``train`` clips or ``all``. Returns a summary
-    dict (mean/std tracking score, per-episode scores, how the episodes ended).
+    clips: the held-out ``eval`` clips (default), the ``train`` clips or ``all``. ``demos`` scores on
+    another demonstration file (``EnvConfig.demos``: a .npz or a named set) in place of the one the
+    checkpoint trained on, e.g. clips of another generator seed, none of them trained on (with
+    ``split="all"``). Returns a summary dict (mean/std tracking score, per-episode scores, how the
+    episodes ended).
     """
     import dataclasses
 
@@ -149,6 +152,8 @@ def evaluate(checkpoint=None, *, agent: str | None = None, env_config=None, clip
         changes["device"] = device
     if object_name is not None:
         changes["object"] = object_name
+    if demos is not None:
+        changes["demos"] = str(demos)
     data = load_checkpoint(checkpoint) if checkpoint is not None else None
     cfg = env_config_of(data, **changes) if data is not None else \
         dataclasses.replace(env_config or EnvConfig(), **changes)
@@ -160,7 +165,8 @@ def evaluate(checkpoint=None, *, agent: str | None = None, env_config=None, clip
         clip = np.tile(eval_clips(env.bank, clips, split=split), seeds)
         stats = run_episodes(env, policy, clip)
         return summarize(stats, env, clip, clips=clips, seeds=seeds, **header, object=cfg.object, mode=cfg.mode,
-                         method=cfg.method if agent is None else agent, split=split)
+                         method=cfg.method if agent is None else agent, split=split,
+                         **({"demos": str(demos)} if demos is not None else {}))
     finally:
         env.close()
 
