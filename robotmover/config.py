@@ -392,8 +392,9 @@ class EnvConfig:
     """Robot that moves it (``robotmover.scenes.robot.robot_names()``; ``register_robot`` adds one)."""
     demos: str | None = None
     """Reference bank / demonstration file (.npz), or a named default set (two-arm-symmetric,
-    two-arm-asymmetric, two-arm-mixed: synthetic two-arm coffee-table clips); None: the default
-    synthetic set of the object's category."""
+    two-arm-asymmetric, two-arm-mixed: synthetic two-arm coffee-table clips; chair-n250, chair-seed1
+    and the like: the default synthetic set of another size or generator seed,
+    ``robotmover.demos.named_set``); None: the default synthetic set of the object's category."""
     chain: str = "bank"
     """Which human chain the robots imitate. 'bank': the bank's own (one-arm clips: the dominant arm;
     two-arm clips as the bank was built, aggregated by default). Two-arm sets only: 'aggregate' (the

@@ -160,3 +160,50 @@ def test_default_cache_dir_falls_back_to_home(tmp_path, monkeypatch):
     path = default_demo_file("chair", count=1)
     assert path.parent == tmp_path / ".cache" / "robotmover" / "demos"
     assert os.path.isfile(path)
+
+
+def test_named_sizes_and_seeds_of_the_default_sets(tmp_path):
+    """`chair-n<count>` is the default set grown: its first 50 clips are the default set's and the
+    default set's held-out clips stay held out; `chair-seed<k>` is another generator seed's set; a
+    name of no set is None (a file name, then) and a set of no clips is refused."""
+    from robotmover.demos.storage import default_reference_bank, named_reference_bank, named_set
+
+    assert named_set("chair-n250") == ("chair", "both", 250, 0)
+    assert named_set("chair-seed1") == ("chair", "both", 50, 1)
+    assert named_set("table-n12-seed3") == ("table", "both", 12, 3)
+    assert named_set("two-arm-mixed") == ("coffee_table", "both", 50, 0)
+    for not_a_set in ("chair", "sofa-n3", "chair-n3.npz", "runs/chair-n3", "chair-seed", "coffee_table-n4"):
+        assert named_set(not_a_set) is None, not_a_set
+    with pytest.raises(ValueError, match="at least 1 clip"):
+        named_set("stick-n0")
+    with pytest.raises(ValueError, match="unknown demonstration set"):
+        named_reference_bank("chair")
+    rng = np.random.default_rng()
+    n = int(rng.integers(51, 70))
+    own = default_reference_bank("chair", cache_dir=tmp_path)
+    grown = named_reference_bank(f"chair-n{n}", cache_dir=tmp_path)
+    assert grown.num_clips == n and grown.clip_names[:50] == own.clip_names
+    for c in rng.choice(50, 5, replace=False):
+        np.testing.assert_array_equal(grown.obj_pos[grown.clip_slice(c)], own.obj_pos[own.clip_slice(c)])
+        np.testing.assert_array_equal(grown.chain_nodes[grown.clip_slice(c)], own.chain_nodes[own.clip_slice(c)])
+    held = {own.clip_names[i] for i in own.split("eval")}
+    assert len(held) == 10
+    assert held <= {grown.clip_names[i] for i in grown.split("eval")}
+    assert not held & {grown.clip_names[i] for i in grown.split("train")}
+    other = named_reference_bank("chair-n3-seed1", cache_dir=tmp_path)
+    assert other.clip_names == own.clip_names[:3]
+    for c in range(3):
+        assert not np.allclose(other.obj_pos[other.clip_slice(c)][:40], own.obj_pos[own.clip_slice(c)][:40])
+
+
+def test_a_run_takes_a_named_set_and_names_a_missing_file():
+    import dataclasses
+
+    from robotmover.config import EnvConfig
+    from train.config import TrainConfig
+    from train.runner import _preflight
+
+    cfg = TrainConfig()
+    _preflight(dataclasses.replace(cfg, env=dataclasses.replace(EnvConfig(device="cpu"), demos="chair-n60")))
+    with pytest.raises(FileNotFoundError, match="chair-n60x"):
+        _preflight(dataclasses.replace(cfg, env=dataclasses.replace(EnvConfig(device="cpu"), demos="chair-n60x")))

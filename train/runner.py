@@ -558,9 +558,9 @@ def _preflight(cfg: TrainConfig) -> None:
     """Fail on missing inputs and devices before a run folder is made."""
     from robotmover.runtime import init_warp
 
-    from robotmover.demos.storage import NAMED_SETS
+    from robotmover.demos.storage import named_set
 
-    if cfg.env.demos is not None and cfg.env.demos not in NAMED_SETS and not pathlib.Path(cfg.env.demos).is_file():
+    if cfg.env.demos is not None and named_set(cfg.env.demos) is None and not pathlib.Path(cfg.env.demos).is_file():
         raise FileNotFoundError(f"demonstration file not found: {cfg.env.demos} (EnvConfig.demos / --demos)")
     init_warp(cfg.env.device)
 

@@ -68,6 +68,7 @@ from robotmover.demos.storage import (
     load_demos,
     load_reference_bank,
     named_reference_bank,
+    named_set,
     save_demos,
 )
 from robotmover.demos.synthetic import MOTION_MODES, MotionConfig, generate_demo, generate_demos
@@ -95,6 +96,7 @@ __all__ = [
     "OmomoImportReport",
     "ProcessedClip",
     "NAMED_SETS",
+    "named_set",
     "ReferenceBank",
     "TWO_ARM_STYLES",
     "aggregate_chains",

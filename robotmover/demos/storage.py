@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import zipfile
 from pathlib import Path
 from typing import NamedTuple
@@ -53,6 +54,7 @@ __all__ = [
     "load_reference_bank",
     "NAMED_SETS",
     "named_reference_bank",
+    "named_set",
     "save_demos",
 ]
 
@@ -315,17 +317,46 @@ NAMED_SETS: dict[str, tuple[str, str, int]] = {
 }
 """Default demonstration sets by name (``EnvConfig.demos`` / ``--demos`` take these as well as files):
 (object, two-arm style, clips) of synthetic two-arm coffee-table clips, symmetric, asymmetric or both
-alternating; 50 clips each, so the held-out split (every 5th) has 10, as the chair set's."""
+alternating; 50 clips each, so the held-out split (every 5th) has 10, as the chair set's.
+
+One-arm default sets of another size or generator seed are named too (:func:`named_set`):
+``<category>-n<count>[-seed<seed>]`` or ``<category>-seed<seed>``, e.g. ``chair-n250`` (the default 50
+chair clips and 200 more: the first clips of a set do not depend on its size, and the 10 clips the
+default set holds out stay held out among its 50) or ``chair-seed1`` (50 clips of another generator
+seed: none of them is in any seed-0 set)."""
+
+_SIZED_SET = re.compile(r"^(?P<cat>chair|table|stick)(?:-n(?P<count>\d+))?(?:-seed(?P<seed>\d+))?$")
 
 
-def named_reference_bank(name: str, *, seed: int = 0, count: int | None = None, cache_dir=None) -> ReferenceBank:
-    """The cached default set called ``name`` (a key of :data:`NAMED_SETS`), generated on first use."""
-    try:
-        obj, style, default_count = NAMED_SETS[name]
-    except KeyError:
-        raise ValueError(f"unknown demonstration set {name!r}; named sets: {', '.join(NAMED_SETS)}") from None
-    return default_reference_bank(obj, seed=seed, count=default_count if count is None else count, style=style,
-                                  cache_dir=cache_dir)
+def named_set(name: str) -> tuple[str, str, int, int] | None:
+    """``(object, two-arm style, clips, generator seed)`` of the default set called ``name``, or None when
+    ``name`` names none (a file, then). Names: the keys of :data:`NAMED_SETS`, and
+    ``<category>-n<count>[-seed<seed>]`` / ``<category>-seed<seed>`` for the one-arm categories."""
+    from robotmover.demos.synthetic import DEFAULT_COUNTS
+
+    if name in NAMED_SETS:
+        obj, style, count = NAMED_SETS[name]
+        return obj, style, count, 0
+    m = _SIZED_SET.match(name)
+    if m is None or (m["count"] is None and m["seed"] is None):
+        return None
+    count = DEFAULT_COUNTS[m["cat"]] if m["count"] is None else int(m["count"])
+    if count < 1:
+        raise ValueError(f"demonstration set {name!r}: a set needs at least 1 clip")
+    return m["cat"], "both", count, 0 if m["seed"] is None else int(m["seed"])
+
+
+def named_reference_bank(name: str, *, seed: int | None = None, count: int | None = None,
+                         cache_dir=None) -> ReferenceBank:
+    """The cached default set called ``name`` (:func:`named_set`), generated on first use; ``seed`` and
+    ``count`` override the name's."""
+    spec = named_set(name)
+    if spec is None:
+        raise ValueError(f"unknown demonstration set {name!r}; named sets: {', '.join(NAMED_SETS)}, "
+                         "and <chair|table|stick>-n<count>[-seed<seed>] or <category>-seed<seed>")
+    obj, style, default_count, default_seed = spec
+    return default_reference_bank(obj, seed=default_seed if seed is None else seed,
+                                  count=default_count if count is None else count, style=style, cache_dir=cache_dir)
 
 
 def default_demo_file(category: str = "chair", *, seed: int = 0, count: int | None = None,
