@@ -6,7 +6,7 @@
 #
 # 1. Unpacks the GPU bundle into /tmp/site, unless a warm machine already has it, and installs robotmover
 #    there (no network). The bundle travels in parts that each fit a call beside the tracked tree (64 MiB
-#    in all): `TRIM=1 tools/gpu_bundle_split.sh .gpu-bundle 41M` cuts a trimmed bundle into b1, b2, b3 (the
+#    in all): `TRIM=1 tools/gpu_bundle_split.sh .gpu-bundle 38M` cuts a trimmed bundle into b1, b2, b3 (the
 #    calls before copy b1 and b2 to /tmp/gb, this one carries b3). However it was cut: the last part here.
 # 2. Restores Warp's kernel cache from $WARP_CACHE_PARTS (default scratch/warpcache/part*, carried) into
 #    /tmp/warpcache when the machine has none: a fresh machine then skips the ~200 s first build.
