@@ -274,3 +274,37 @@ def test_kl_probe_records_the_adaptive_rule_step_by_step():
             assert applied == pytest.approx(lr, rel=1e-12), r
         assert r["lr_logged"] == pytest.approx(lr, rel=1e-9)
         assert r["lr_mean"] == pytest.approx(sum(r["lr"]) / 6, rel=1e-12) and r["policy_kl"] > 0
+
+
+def test_score_by_mode_groups_each_episode_by_its_clips_motion_mode(tmp_path, capsys):
+    """Every episode lands in the group of its clip's generator-recorded motion mode (clip i of seed s
+    is MOTION_MODES[(i + s) % 8]); a numeric field is cut into tertiles; a clip the evaluation's
+    demonstrations lack is refused."""
+    from robotmover.demos.synthetic import MOTION_MODES
+
+    by_mode = _load("score_by_mode")
+    rng = np.random.default_rng()
+    seed = int(rng.integers(0, 3))
+    clips = [int(c) for c in rng.integers(0, 12, 30)]
+    scores = rng.random(30)
+    name = f"chair-n12-seed{seed}"
+    ev = {"object": "chair", "demos": name,
+          "episodes_detail": [{"clip": f"synthetic_chair_{c:03d}", "score": float(s)} for c, s in zip(clips, scores)]}
+    f = tmp_path / "eval.json"
+    f.write_text(json.dumps(ev))
+    assert by_mode.main([str(f), "--json", str(tmp_path / "t.json")]) == 0
+    table = json.loads((tmp_path / "t.json").read_text())["table"][str(f)]
+    want: dict[str, list[float]] = {}
+    for c, s in zip(clips, scores):
+        want.setdefault(MOTION_MODES[(c + seed) % 8], []).append(s)
+    assert set(table) == set(want)
+    for mode, s in want.items():
+        assert table[mode]["episodes"] == len(s) and abs(table[mode]["mean"] - np.mean(s)) < 1e-12
+    assert by_mode.main([str(f), "--key", "tilt_max_deg", "--json", str(tmp_path / "t.json")]) == 0
+    tert = json.loads((tmp_path / "t.json").read_text())["table"][str(f)]
+    assert len(tert) <= 3 and sum(g["episodes"] for g in tert.values()) == 30
+    assert abs(sum(g["mean"] * g["episodes"] for g in tert.values()) - scores.sum()) < 1e-9
+    ev["episodes_detail"].append({"clip": "synthetic_chair_040", "score": 0.5})
+    f.write_text(json.dumps(ev))
+    with pytest.raises(SystemExit, match="synthetic_chair_040"):
+        by_mode.main([str(f)])
