@@ -200,8 +200,8 @@ def test_a_run_takes_a_named_set_and_names_a_missing_file():
     import dataclasses
 
     from robotmover.config import EnvConfig
-    from train.config import TrainConfig
-    from train.runner import _preflight
+    from robotmover.train.config import TrainConfig
+    from robotmover.train.runner import _preflight
 
     cfg = TrainConfig()
     _preflight(dataclasses.replace(cfg, env=dataclasses.replace(EnvConfig(device="cpu"), demos="chair-n60")))

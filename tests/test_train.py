@@ -587,3 +587,34 @@ def test_progress_records_each_updates_mean_rate_and_how_far_it_moved_the_policy
 def test_progress_rows_carry_the_update_figures(trained):
     rows = trained.read_progress()
     assert all(np.isfinite(r["learning_rate_mean"]) and r["policy_kl"] >= 0 for r in rows), rows
+
+
+def test_the_quick_evaluation_can_select_best_on_a_validation_set(tmp_path):
+    """best_eval_demos moves best.pt's quick evaluation off the held-out clips it is reported on: its
+    env scores every clip of the named set (here another generator seed's), and a missing or
+    other-category set is refused before training starts."""
+    from robotmover.demos import default_reference_bank, named_reference_bank
+    from robotmover.train.runner import _preflight, _QuickEval
+
+    env_cfg = EnvConfig(device="cpu")
+    held = set(default_reference_bank("chair").split("eval").tolist())
+    q = _QuickEval(Run(tmp_path / "a"), TrainConfig(best_eval_clips=3), env_cfg)
+    env, clip = q.build()
+    try:
+        assert env.num_envs == 3 and set(clip.tolist()) <= held
+    finally:
+        env.close()
+    q = _QuickEval(Run(tmp_path / "b"), TrainConfig(best_eval_clips=3, best_eval_demos="chair-n4-seed2"), env_cfg)
+    env, clip = q.build()
+    try:
+        val = named_reference_bank("chair-n4-seed2")
+        assert env.bank.num_clips == 4 and len(set(clip.tolist())) == 3, "all of the set's clips, 3 of 4 here"
+        np.testing.assert_array_equal(env.bank.obj_pos, val.obj_pos)
+    finally:
+        env.close()
+    with pytest.raises(FileNotFoundError, match="best_eval_demos"):
+        _preflight(TrainConfig(env=env_cfg, best_eval_demos="no-such.npz"))
+    with pytest.raises(ValueError, match="best_eval_demos.*table"):
+        _preflight(TrainConfig(env=env_cfg, best_eval_demos="table-n2"))
+    with pytest.raises(ConfigError):
+        TrainConfig(best_eval_demos=" ")

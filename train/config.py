@@ -100,6 +100,11 @@ class TrainConfig:
     0: never. The CLI's GPU default is 50."""
     best_eval_clips: int = 10
     """Held-out clips of that quick evaluation."""
+    best_eval_demos: str | None = None
+    """Demonstrations of that quick evaluation, all of their clips: a named set or a file
+    (``EnvConfig.demos``), e.g. ``chair-seed2``, a validation set apart from both the training and
+    the held-out clips, so that best.pt is not chosen on the clips it is then scored on; None: the
+    held-out clips of the training bank (best.pt's held-out score is then biased upwards)."""
     best_eval_seconds: float = 12.0
     """Its episodes are cut at this length [s] (the tracking score is over the cut horizon)."""
     nan_reset_share_max: float = 0.05
@@ -115,6 +120,8 @@ class TrainConfig:
         validate(self, iterations=at_least(1), rollout_seconds=at_least(0.0, strict=True), eval_clips=at_least(1),
                  nan_reset_share_max=between(0.0, 1.0), logger=one_of(*LOGGERS), best_eval_interval=at_least(0),
                  best_eval_clips=at_least(1), best_eval_seconds=at_least(0.0, strict=True))
+        if self.best_eval_demos is not None and not self.best_eval_demos.strip():
+            raise ConfigError("TrainConfig.best_eval_demos must be a set name, a file or None, got an empty string")
         if self.run_dir is not None and not self.run_dir.strip():
             raise ConfigError("TrainConfig.run_dir must be a folder name or None, got an empty string")
 

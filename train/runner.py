@@ -312,8 +312,9 @@ def _scale_actor_head(actor, scale: float) -> None:
 # ------------------------------------------------------------------------------ quick evaluation
 class _QuickEval:
     """Every ``cfg.best_eval_interval`` iterations: the training policy's tracking score on the
-    held-out clips (one noise seed, its mean action, episodes cut at ``best_eval_seconds``), in an
-    env of its own built at the first use; the best so far is kept as checkpoints/best.pt."""
+    held-out clips, or on every clip of ``cfg.best_eval_demos`` (one noise seed, its mean action,
+    episodes cut at ``best_eval_seconds``), in an env of its own built at the first use; the best so
+    far is kept as checkpoints/best.pt."""
 
     def __init__(self, run: Run, cfg: TrainConfig, env_cfg):
         self.run, self.cfg, self.env_cfg = run, cfg, env_cfg
@@ -325,6 +326,23 @@ class _QuickEval:
             except CheckpointError:
                 pass
 
+    def build(self):
+        """The quick evaluation's env and its clips (one world per clip)."""
+        import dataclasses
+
+        from robotmover.env import MoveEnv
+
+        from .evaluate import eval_clips
+
+        e = self.env_cfg
+        term = dataclasses.replace(e.termination, episode_length_s=self.cfg.best_eval_seconds)
+        changes = dict(num_envs=self.cfg.best_eval_clips, seed=1000, termination=term)
+        if self.cfg.best_eval_demos is not None:
+            changes["demos"] = self.cfg.best_eval_demos
+        env = MoveEnv(dataclasses.replace(e, **changes))
+        split = "eval" if self.cfg.best_eval_demos is None else "all"
+        return env, eval_clips(env.bank, self.cfg.best_eval_clips, split=split)
+
     def due(self, it: int) -> bool:
         n = self.cfg.best_eval_interval
         return n > 0 and (it + 1) % n == 0
@@ -332,16 +350,10 @@ class _QuickEval:
     def __call__(self, it: int, runner) -> float:
         import dataclasses
 
-        from robotmover.env import MoveEnv
-
-        from .evaluate import eval_clips, run_episodes
+        from .evaluate import run_episodes
 
         if self.env is None:
-            e = self.env_cfg
-            term = dataclasses.replace(e.termination, episode_length_s=self.cfg.best_eval_seconds)
-            self.env = MoveEnv(dataclasses.replace(e, num_envs=self.cfg.best_eval_clips, seed=1000,
-                                                   termination=term))
-            self.clip = eval_clips(self.env.bank, self.cfg.best_eval_clips)
+            self.env, self.clip = self.build()
         runner.alg.eval_mode()
         try:
             stats = run_episodes(self.env, runner.alg.get_policy(), self.clip)
@@ -560,8 +572,18 @@ def _preflight(cfg: TrainConfig) -> None:
 
     from robotmover.demos.storage import named_set
 
-    if cfg.env.demos is not None and named_set(cfg.env.demos) is None and not pathlib.Path(cfg.env.demos).is_file():
-        raise FileNotFoundError(f"demonstration file not found: {cfg.env.demos} (EnvConfig.demos / --demos)")
+    for demos, where in ((cfg.env.demos, "EnvConfig.demos / --demos"), (cfg.best_eval_demos, "TrainConfig.best_eval_demos")):
+        if demos is not None and named_set(demos) is None and not pathlib.Path(demos).is_file():
+            raise FileNotFoundError(f"demonstration file not found: {demos} ({where})")
+    if cfg.best_eval_demos is not None:  # another category's clips would fail at the first quick evaluation
+        import dataclasses
+
+        from robotmover.env import MoveEnv
+
+        try:
+            MoveEnv._load_bank(dataclasses.replace(cfg.env, demos=cfg.best_eval_demos))
+        except ValueError as e:
+            raise ValueError(f"TrainConfig.best_eval_demos: {e}") from None
     init_warp(cfg.env.device)
 
 
