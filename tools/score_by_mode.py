@@ -25,18 +25,14 @@ import numpy as np
 
 def demo_file(ev: dict) -> pathlib.Path:
     """The demonstration file an evaluation's clips came from."""
-    from robotmover.demos.storage import default_demo_file, named_set
+    from robotmover.demos.storage import default_demo_file, named_demo_file, named_set
     from robotmover.scenes.objects import get_object
 
     demos = ev.get("demos")
     if demos is None:
         category = get_object(ev.get("object", "chair")).category
         return default_demo_file("chair" if category == "cart" else category)
-    spec = named_set(demos)
-    if spec is None:
-        return pathlib.Path(demos)
-    obj, style, count, seed = spec
-    return default_demo_file(obj, seed=seed, count=count, style=style)
+    return named_demo_file(demos) if named_set(demos) else pathlib.Path(demos)
 
 
 def clip_values(path: pathlib.Path, key: str) -> dict[str, object]:

@@ -449,8 +449,7 @@ class _Progress:
         ended = {k: v - self.ended_seen.get(k, 0) for k, v in now.items()}
         self.ended_seen = now
         episodes = ended.pop("episodes")
-        watch = getattr(self.runner, "update_watch", None)
-        upd = watch.take() if watch is not None else {"lr_mean": float("nan"), "kl": float("nan")}
+        upd = self.runner.update_watch.take()  # the runner is set before the first iteration ends
         row = {
             "iteration": it, "wall_s": round(self.elapsed_before + time.time() - self.started, 2),
             "steps_per_s": round(self.steps_per_iter * self.world / max(collect + learn, 1e-9), 1),

@@ -53,6 +53,7 @@ __all__ = [
     "load_demos",
     "load_reference_bank",
     "NAMED_SETS",
+    "named_demo_file",
     "named_reference_bank",
     "named_set",
     "save_demos",
@@ -346,17 +347,22 @@ def named_set(name: str) -> tuple[str, str, int, int] | None:
     return m["cat"], "both", count, 0 if m["seed"] is None else int(m["seed"])
 
 
-def named_reference_bank(name: str, *, seed: int | None = None, count: int | None = None,
-                         cache_dir=None) -> ReferenceBank:
-    """The cached default set called ``name`` (:func:`named_set`), generated on first use; ``seed`` and
-    ``count`` override the name's."""
+def named_demo_file(name: str, *, seed: int | None = None, count: int | None = None, cache_dir=None) -> Path:
+    """The cached file of the default set called ``name`` (:func:`named_set`), generated on first use;
+    ``seed`` and ``count`` override the name's."""
     spec = named_set(name)
     if spec is None:
         raise ValueError(f"unknown demonstration set {name!r}; named sets: {', '.join(NAMED_SETS)}, "
                          "and <chair|table|stick>-n<count>[-seed<seed>] or <category>-seed<seed>")
     obj, style, default_count, default_seed = spec
-    return default_reference_bank(obj, seed=default_seed if seed is None else seed,
-                                  count=default_count if count is None else count, style=style, cache_dir=cache_dir)
+    return default_demo_file(obj, seed=default_seed if seed is None else seed,
+                             count=default_count if count is None else count, style=style, cache_dir=cache_dir)
+
+
+def named_reference_bank(name: str, *, seed: int | None = None, count: int | None = None,
+                         cache_dir=None) -> ReferenceBank:
+    """The reference bank of :func:`named_demo_file`."""
+    return load_reference_bank(named_demo_file(name, seed=seed, count=count, cache_dir=cache_dir))
 
 
 def default_demo_file(category: str = "chair", *, seed: int = 0, count: int | None = None,
