@@ -7,6 +7,8 @@
 #   RESUME=1 RUNS="rm-kl01||;rm-kl05||" MINUTES=7 tools/gpu_train.sh   # continue runs unpacked under runs/gpu/
 #   RUNS="chair-sd-rm||;chair-sd-rlik|rl_ik|" tools/gpu_train.sh   # an empty method resumes that run
 #   EVAL=0: no evaluation (the runs go on next call); BEST_EVAL=0: evaluate latest.pt only
+#   SEQUENTIAL=1: one run after another, each alone on the card for MINUTES (a whole card per run trains
+#   faster than runs that share it: 126 k env-steps/s alone against 2 x 40 k side by side, 2026-12-21)
 #   STOP_BY=$(( $(date +%s) + 520 )): stop training by then at the latest, the kernel build included
 #
 # Each run is runs/gpu/<object>-<mode>-<method>-s<seed>; its final checkpoint is evaluated on the
@@ -42,6 +44,7 @@ for spec in "${specs[@]}"; do
     --no-eval --video-interval 0 \
     >"runs/gpu/$name.train.log" 2>&1 &
   pids+=($!)
+  if [[ ${SEQUENTIAL:-0} == 1 ]]; then wait "$!"; fi
 done
 for p in "${pids[@]}"; do wait "$p"; done
 evaluate() {  # one run's evaluations; the runs are scored side by side (they share the card)
