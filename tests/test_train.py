@@ -218,6 +218,31 @@ def test_compare_draws_time_to_score_curves_from_the_reported_runs(trained, tmp_
     assert "no held-out evaluation" in err and trained.dir.name in err and not late.exists() and not b2.exists()
 
 
+def test_compare_curves_name_the_clips_the_quick_evaluations_scored(tmp_path, monkeypatch, capsys):
+    """A run whose best.pt was chosen on a validation set (best_eval_demos) has quick evaluations on that
+    set, not on its held-out clips: the curves' title says which, for every run drawn."""
+    import shutil
+
+    from robotmover.train import plots
+
+    reported = pathlib.Path(__file__).resolve().parent.parent / "docs/results/h100-2026-12-15"
+    runs = []
+    for name, demos in (("chair-sd-rm", None), ("chair-sd-rl", "chair-seed2")):
+        d = tmp_path / name
+        shutil.copytree(reported / name, d, ignore=shutil.ignore_patterns("*.pt", "metrics", "*.png"))
+        cfg = json.loads((d / "config.json").read_text())
+        cfg["best_eval_demos"] = demos
+        (d / "config.json").write_text(json.dumps(cfg))
+        runs.append(str(d))
+    titles = []
+    monkeypatch.setattr(plots, "plot_time_to_score", lambda runs, out, *, title="": titles.append(title) or out)
+    assert main(["compare", *runs, "--out", str(tmp_path / "b.png"), "--curves", str(tmp_path / "c.png")]) == 0
+    assert titles == ["quick-evaluation score during training (held-out clips, validation set chair-seed2)"]
+    assert main(["compare", runs[1], "--out", str(tmp_path / "b1.png"), "--curves", str(tmp_path / "c1.png")]) == 0
+    assert titles[-1] == "quick-evaluation score during training (validation set chair-seed2)"
+    capsys.readouterr()
+
+
 def test_play_with_a_target_velocity_writes_a_rollout(trained, tmp_path):
     from pxr import Usd
 

@@ -441,10 +441,12 @@ def _compare(args) -> int:
                           "`robotmover eval --checkpoint RUN` on those, or pass --allow-mixed")
     for o, m, meth, mean, *_ in rows:
         groups.setdefault((o, m), {}).setdefault(meth, []).append(mean)
-    progress = _progress_of(args.runs) if args.curves else None  # refused before any image is drawn
+    progress, quick_sets = _progress_of(args.runs) if args.curves else (None, set())  # refused before any image is drawn
     path = plot_comparison(groups, args.out)
     if args.curves:
-        curves = plot_time_to_score(progress, args.curves, title="held-out score during training")
+        # the quick evaluations run on the held-out clips, or on a validation set (TrainConfig.best_eval_demos)
+        on = ", ".join(sorted("held-out clips" if q is None else f"validation set {q}" for q in quick_sets))
+        curves = plot_time_to_score(progress, args.curves, title=f"quick-evaluation score during training ({on})")
     print(f"{'object':<12} {'mode':<4} {'method':<11} {'score':>6} {'std':>6}  {'from':<12} {'clips x seeds':<13} "
           f"{'iteration':>9}  run")
     for o, m, meth, mean, std, src, size, name, it in sorted(rows, key=lambda r: r[:6]):
@@ -455,12 +457,13 @@ def _compare(args) -> int:
     return 0
 
 
-def _progress_of(runs) -> dict[str, list[dict]]:
-    """Each run folder's progress.csv rows, labelled by folder name (and method)."""
+def _progress_of(runs) -> tuple[dict[str, list[dict]], set]:
+    """Each run folder's progress.csv rows, labelled by folder name (and method), and the clip sets their
+    quick evaluations scored (``None``: the run's own held-out clips; else its ``best_eval_demos``)."""
     from .checkpoint import Run
     from .plots import held_out_rows
 
-    out = {}
+    out, quick_sets = {}, set()
     for r in runs:
         run = Run(pathlib.Path(r))
         if not run.progress.is_file():
@@ -472,7 +475,8 @@ def _progress_of(runs) -> dict[str, list[dict]]:
             raise ValueError(f"--curves: {run.dir.name}'s progress.csv has no held-out evaluation (eval_score); it "
                              "trained with best_eval_interval 0 (the CPU default; --set best_eval_interval=N turns it on)")
         out[run.dir.name + (f" ({method})" if method else "")] = rows
-    return out
+        quick_sets.add(cfg.get("best_eval_demos"))
+    return out, quick_sets
 
 
 @cli_handler("export")
