@@ -243,6 +243,21 @@ def test_compare_curves_name_the_clips_the_quick_evaluations_scored(tmp_path, mo
     capsys.readouterr()
 
 
+def test_compare_draws_another_evaluation_file_and_names_a_missing_one(tmp_path, capsys):
+    """`compare --eval eval-seed1.json` compares the runs' scores on the unseen clips; a run without that
+    file is refused by name (no fallback to another file), and a path instead of a file name is refused."""
+    reported = pathlib.Path(__file__).resolve().parent.parent / "docs/results/h100-2026-12-21"
+    runs = [str(reported / "chair-sd-rm-4096-s0"), str(reported / "chair-sd-rl-4096-s0")]
+    assert main(["compare", *runs, "--eval", "eval-seed1.json", "--out", str(tmp_path / "b.png")]) == 0
+    out = capsys.readouterr().out
+    rm = json.loads((reported / "chair-sd-rm-4096-s0" / "eval-seed1.json").read_text())
+    assert f"{rm['tracking_score_mean']:6.3f}" in out and "eval-seed1.json" in out and "50x2" in out
+    assert main(["compare", *runs, "--eval", "eval-nothing.json", "--out", str(tmp_path / "c.png")]) == 2
+    assert "eval-nothing.json" in capsys.readouterr().err and not (tmp_path / "c.png").exists()
+    assert main(["compare", *runs, "--eval", "../eval.json", "--out", str(tmp_path / "d.png")]) == 2
+    assert "--eval" in capsys.readouterr().err
+
+
 def test_play_with_a_target_velocity_writes_a_rollout(trained, tmp_path):
     from pxr import Usd
 

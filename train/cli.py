@@ -147,6 +147,9 @@ def register(subparsers) -> None:
     c.add_argument("--allow-mixed", action="store_true",
                    help="compare runs scored by `robotmover eval` (eval.json) with runs that only have the "
                         "training-end summary.json (fewer clips, one seed); without it compare refuses")
+    c.add_argument("--eval", default="eval.json", metavar="NAME",
+                   help="the evaluation file of each run folder to compare (default eval.json), e.g. "
+                        "eval-seed1.json from `eval --demos chair-seed1 --split all`: every run must have it")
     c.add_argument("--curves", default=None, metavar="IMAGE",
                    help="also draw each run's held-out score against environment steps and wall time (its "
                         "progress.csv) into this image: the time-to-score curves")
@@ -416,14 +419,18 @@ def _compare(args) -> int:
     check_writable(args.out, what="--out", suffixes=IMAGE_SUFFIXES)
     if args.curves:
         check_writable(args.curves, what="--curves", suffixes=IMAGE_SUFFIXES)
+    if pathlib.PurePath(args.eval).name != args.eval or not args.eval.endswith(".json"):
+        raise ConfigError(f"--eval takes the name of a .json file inside each run folder (e.g. eval-seed1.json), "
+                          f"got {args.eval!r}")
     groups: dict = {}
     rows = []
     for r in args.runs:
         d = pathlib.Path(r)
-        src = next((d / n for n in ("eval.json", "summary.json") if (d / n).is_file()), None)
+        names = (args.eval, "summary.json") if args.eval == "eval.json" else (args.eval,)  # a named file: no fallback
+        src = next((d / n for n in names if (d / n).is_file()), None)
         if src is None:
-            raise FileNotFoundError(f"{d} has no eval.json or summary.json; run `robotmover eval --checkpoint {d}` "
-                                    "first")
+            raise FileNotFoundError(f"{d} has no {' or '.join(names)}; run `robotmover eval --checkpoint {d}` "
+                                    "first" + ("" if args.eval == "eval.json" else " with the clips that file scores"))
         try:
             s = json.loads(src.read_text())
         except json.JSONDecodeError as e:
