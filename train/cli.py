@@ -151,7 +151,7 @@ def register(subparsers) -> None:
                    help="the evaluation file of each run folder to compare (default eval.json), e.g. "
                         "eval-seed1.json from `eval --demos chair-seed1 --split all`: every run must have it")
     c.add_argument("--curves", default=None, metavar="IMAGE",
-                   help="also draw each run's held-out score against environment steps and wall time (its "
+                   help="also draw each run's quick-evaluation score against environment steps and wall time (its "
                         "progress.csv) into this image: the time-to-score curves")
     c.set_defaults(func=_compare)
 

@@ -107,11 +107,12 @@ def held_out_rows(rows: list[dict]) -> np.ndarray:
 
 
 def plot_time_to_score(runs: dict[str, list[dict]], out, *, title: str = "") -> pathlib.Path:
-    """Held-out tracking score against environment steps (left) and wall time (right), one line per run.
+    """Quick-evaluation tracking score against environment steps (left) and wall time (right), one line per run.
 
     ``runs`` maps a label to a run's ``progress.csv`` rows; the points are the periodic quick
-    evaluations on held-out clips (``eval_score``) that training writes every ``best_eval_interval``
-    iterations. Raises ValueError when a run has none."""
+    evaluations (``eval_score``) that training writes every ``best_eval_interval`` iterations, on the
+    held-out clips or on the run's ``best_eval_demos`` validation set (say which in ``title``). Raises
+    ValueError when a run has none."""
     plt = _plt()
     out = pathlib.Path(out)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True, constrained_layout=True)
@@ -126,7 +127,7 @@ def plot_time_to_score(runs: dict[str, list[dict]], out, *, title: str = "") -> 
         axes[1].plot(wall, score, "o-", ms=3, color=line.get_color())
     axes[0].set_xlabel("environment steps")
     axes[1].set_xlabel("wall time [min]")
-    axes[0].set_ylabel("held-out tracking score")
+    axes[0].set_ylabel("tracking score, quick evaluation")
     axes[0].set_ylim(0.0, 1.0)
     axes[0].legend(fontsize=7, loc="lower right")
     for ax in axes:
