@@ -1,14 +1,16 @@
 #!/usr/bin/env bash
 # Cut the GPU bundle (../shared/tools/gpu-bundle .gpu-bundle writes p1/part.00 and p2/part.01) into parts
 # that each travel in one device call beside the tracked tree: a call carries at most 64 MiB in all,
-# the tracked tree is ~25 MiB (it grows with docs/results/) and the last call also carries the Warp kernel
+# the tracked tree is ~31 MiB (it grows with docs/results/) and the last call also carries the Warp kernel
 # cache (3.9 MiB as tools/warp_aot_cache.py builds it; 12.3 MiB as a device packs its own).
 #   tools/gpu_bundle_split.sh [.gpu-bundle] [45M]   ->  b1/part.00 b2/part.01 b3/part.02 (same bytes)
 #   TRIM=1 tools/gpu_bundle_split.sh .gpu-bundle 38M  ->  b1, b2, b3: first repacks the bundle without what a
 #       training run never imports (MuJoCo's Studio GUI and Filament renderer, Newton's examples, test files),
 #       92.3 -> 86.4 MiB. Each call carries one part beside the tracked tree, under 64 MiB in all: with the
 #       tree at 15.5 MiB, 47M cut it into two calls; at 25 MiB (2026-12-21), 38M cuts three (b1 38, b2 38,
-#       b3 10.4 MiB + the kernel cache). The split warns when a part and the tracked tree pass 64 MiB.
+#       b3 10.4 MiB + the kernel cache); at 31 MiB (2026-12-21, third session), 30M cuts three (30, 30,
+#       26.4 MiB) and the kernel cache rides a fourth call. The split warns when a part and the tracked
+#       tree pass 64 MiB.
 set -euo pipefail
 dir=${1:-.gpu-bundle}; size=${2:-45M}
 root=$(git -C "$(dirname "$0")" rev-parse --show-toplevel 2>/dev/null || true)
