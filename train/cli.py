@@ -149,7 +149,7 @@ def register(subparsers) -> None:
                         "training-end summary.json (fewer clips, one seed); without it compare refuses")
     c.add_argument("--eval", default="eval.json", metavar="NAME",
                    help="the evaluation file of each run folder to compare (default eval.json), e.g. "
-                        "eval-seed1.json from `eval --demos chair-seed1 --split all`: every run must have it")
+                        "eval-chair-seed1.json, which `eval --demos chair-seed1 --split all` writes: every run must have it")
     c.add_argument("--curves", default=None, metavar="IMAGE",
                    help="also draw each run's quick-evaluation score against environment steps and wall time (its "
                         "progress.csv) into this image: the time-to-score curves")
