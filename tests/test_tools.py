@@ -304,6 +304,16 @@ def test_score_by_mode_groups_each_episode_by_its_clips_motion_mode(tmp_path, ca
     tert = json.loads((tmp_path / "t.json").read_text())["table"][str(f)]
     assert len(tert) <= 3 and sum(g["episodes"] for g in tert.values()) == 30
     assert abs(sum(g["mean"] * g["episodes"] for g in tert.values()) - scores.sum()) < 1e-9
+    ev["demos"] = str(tmp_path / "gone" / f"{name}.npz")  # a recorded file no longer here: its set's name
+    f.write_text(json.dumps(ev))
+    assert by_mode.main([str(f), "--json", str(tmp_path / "t2.json")]) == 0
+    assert json.loads((tmp_path / "t2.json").read_text())["table"][str(f)] == table
+    assert "not here" in capsys.readouterr().err
+    ev["demos"] = str(tmp_path / "gone" / "not-a-set.npz")
+    f.write_text(json.dumps(ev))
+    with pytest.raises(FileNotFoundError, match="not-a-set"):
+        by_mode.main([str(f)])
+    ev["demos"] = name
     ev["episodes_detail"].append({"clip": "synthetic_chair_040", "score": 0.5})
     f.write_text(json.dumps(ev))
     with pytest.raises(SystemExit, match="synthetic_chair_040"):

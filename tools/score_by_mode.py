@@ -32,7 +32,15 @@ def demo_file(ev: dict) -> pathlib.Path:
     if demos is None:
         category = get_object(ev.get("object", "chair")).category
         return default_demo_file("chair" if category == "cart" else category)
-    return named_demo_file(demos) if named_set(demos) else pathlib.Path(demos)
+    if named_set(demos):
+        return named_demo_file(demos)
+    path = pathlib.Path(demos)
+    if not path.exists() and named_set(path.stem):
+        # evaluations of 2026-12-16/21 recorded the file `demos generate --seed 1` wrote under the ignored
+        # scratch/; its arrays are those of the default set of that name (checked 2026-12-21), not its path
+        print(f"score_by_mode: {path} is not here: using the default set {path.stem} in its place", file=sys.stderr)
+        return named_demo_file(path.stem)
+    return path
 
 
 def clip_values(path: pathlib.Path, key: str) -> dict[str, object]:
