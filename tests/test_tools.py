@@ -318,3 +318,20 @@ def test_score_by_mode_groups_each_episode_by_its_clips_motion_mode(tmp_path, ca
     f.write_text(json.dumps(ev))
     with pytest.raises(SystemExit, match="synthetic_chair_040"):
         by_mode.main([str(f)])
+
+
+def test_pull_probe_splits_a_controllers_actions_and_endings_by_motion_mode():
+    """Per mode: the base speed and squeeze asked (0 for the zero agent, exactly), contact shares in [0, 1],
+    one episode per clip and seed; the full-knowledge tracker drives backward on backward clips and forward
+    on forward ones; a mode the set lacks is refused, naming the modes it has."""
+    probe = _load("pull_probe").probe
+    zero = probe(agent="zero", demos="chair-n8", modes=("backward", "forward"), clips=1, seeds=2, steps=5)
+    for m in ("backward", "forward"):
+        row = zero["modes"][m]
+        assert row["episodes"] == 2 and row["steps_mean"] == 5
+        assert row["vx"] == 0.0 and row["squeeze"] == 0.0
+        assert 0.0 <= row["contact"] <= 1.0 and row["lag"] >= 0.0 and np.isfinite(row["force"])
+    tracked = probe(agent="scripted", demos="chair-n8", modes=("backward", "forward"), clips=1, steps=60)
+    assert tracked["modes"]["backward"]["vx"] < -0.05 < 0.05 < tracked["modes"]["forward"]["vx"]
+    with pytest.raises(ValueError, match="its modes are"):
+        probe(agent="zero", demos="chair-n8", modes=("sideways",), clips=1, steps=2)
