@@ -36,8 +36,8 @@ def probe(checkpoint=None, agent=None, *, demos: str = "chair-seed1", modes=("ba
     from robotmover.demos import load_demos
     from robotmover.demos.storage import named_demo_file, named_set
     from robotmover.env import MoveEnv
-    from robotmover.train.checkpoint import env_config_of, load_checkpoint, policy_for
     from robotmover.kernels.episode import REASON_BITS
+    from robotmover.train.checkpoint import env_config_of, load_checkpoint, policy_for
     from robotmover.train.evaluate import first_episodes
 
     if (checkpoint is None) == (agent is None):
