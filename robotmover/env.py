@@ -90,7 +90,7 @@ class MoveEnv:
     # ------------------------------------------------------------------ construction
     @staticmethod
     def _load_bank(cfg: EnvConfig):
-        from robotmover.demos import default_reference_bank, load_reference_bank, named_reference_bank, named_set
+        from robotmover.demos import default_reference_bank, demo_file_of, load_reference_bank
         from robotmover.scenes.objects import get_object
 
         category = cfg.demo_category or get_object(cfg.object).category
@@ -98,7 +98,7 @@ class MoveEnv:
             category = "chair"  # the paper moves the cart with the chair policy
         if cfg.demos is None:
             return default_reference_bank(category, seed=0)
-        bank = named_reference_bank(cfg.demos) if named_set(cfg.demos) else load_reference_bank(cfg.demos)
+        bank = load_reference_bank(demo_file_of(cfg.demos))
         if bank.category != category:
             raise ValueError(
                 f"{cfg.demos} holds {bank.category} demonstrations, but {cfg.object!r} trains on {category} ones; "

@@ -196,6 +196,19 @@ def test_named_sizes_and_seeds_of_the_default_sets(tmp_path):
         assert not np.allclose(other.obj_pos[other.clip_slice(c)][:40], own.obj_pos[own.clip_slice(c)][:40])
 
 
+def test_demo_file_of_maps_a_set_name_to_its_cached_file_and_a_path_to_itself(tmp_path):
+    """What `EnvConfig.demos` names, as a file: a default set's cache file for a set name (the file the
+    env, score_by_mode and pull_probe then load), the path itself for anything else."""
+    import pathlib
+
+    from robotmover.demos import demo_file_of
+    from robotmover.demos.storage import named_demo_file
+
+    assert demo_file_of("chair-n8") == named_demo_file("chair-n8") and demo_file_of("chair-n8").is_file()
+    assert demo_file_of(tmp_path / "mine.npz") == tmp_path / "mine.npz"
+    assert demo_file_of("runs/chair-n3.npz") == pathlib.Path("runs/chair-n3.npz")
+
+
 def test_a_run_takes_a_named_set_and_names_a_missing_file():
     import dataclasses
 

@@ -33,8 +33,7 @@ def probe(checkpoint=None, agent=None, *, demos: str = "chair-seed1", modes=("ba
     import numpy as np
 
     from robotmover.config import EnvConfig
-    from robotmover.demos import load_demos
-    from robotmover.demos.storage import named_demo_file, named_set
+    from robotmover.demos import demo_file_of, load_demos
     from robotmover.env import MoveEnv
     from robotmover.kernels.episode import REASON_BITS
     from robotmover.train.checkpoint import env_config_of, load_checkpoint, policy_for
@@ -48,7 +47,7 @@ def probe(checkpoint=None, agent=None, *, demos: str = "chair-seed1", modes=("ba
         raise ValueError("pull_probe needs at least one motion mode")
     # each clip's mode, from the set's own metadata (the env's reference bank does not keep it)
     clip_mode = {d.name: (d.meta or {}).get("motion_mode")
-                 for d in load_demos(named_demo_file(demos) if named_set(demos) else demos).demos}
+                 for d in load_demos(demo_file_of(demos)).demos}
     have = sorted({m for m in clip_mode.values() if m})
     if not have:
         raise ValueError(f"pull_probe: the clips of {demos} record no motion_mode (not a synthetic set?)")

@@ -25,16 +25,14 @@ import numpy as np
 
 def demo_file(ev: dict) -> pathlib.Path:
     """The demonstration file an evaluation's clips came from."""
-    from robotmover.demos.storage import default_demo_file, named_demo_file, named_set
+    from robotmover.demos.storage import default_demo_file, demo_file_of, named_demo_file, named_set
     from robotmover.scenes.objects import get_object
 
     demos = ev.get("demos")
     if demos is None:
         category = get_object(ev.get("object", "chair")).category
         return default_demo_file("chair" if category == "cart" else category)
-    if named_set(demos):
-        return named_demo_file(demos)
-    path = pathlib.Path(demos)
+    path = demo_file_of(demos)
     if not path.exists() and named_set(path.stem):
         # evaluations of 2026-12-16/21 recorded the file `demos generate --seed 1` wrote under the ignored
         # scratch/; its arrays are those of the default set of that name (checked 2026-12-21), not its path

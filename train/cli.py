@@ -422,11 +422,11 @@ def _compare(args) -> int:
     if pathlib.PurePath(args.eval).name != args.eval or not args.eval.endswith(".json"):
         raise ConfigError(f"--eval takes the name of a .json file inside each run folder (e.g. eval-seed1.json), "
                           f"got {args.eval!r}")
+    names = (args.eval, "summary.json") if args.eval == "eval.json" else (args.eval,)  # a named file: no fallback
     groups: dict = {}
     rows = []
     for r in args.runs:
         d = pathlib.Path(r)
-        names = (args.eval, "summary.json") if args.eval == "eval.json" else (args.eval,)  # a named file: no fallback
         src = next((d / n for n in names if (d / n).is_file()), None)
         if src is None:
             raise FileNotFoundError(f"{d} has no {' or '.join(names)}; run `robotmover eval --checkpoint {d}` "

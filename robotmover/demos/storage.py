@@ -54,6 +54,7 @@ __all__ = [
     "load_reference_bank",
     "NAMED_SETS",
     "named_demo_file",
+    "demo_file_of",
     "named_reference_bank",
     "named_set",
     "save_demos",
@@ -363,6 +364,12 @@ def named_reference_bank(name: str, *, seed: int | None = None, count: int | Non
                          cache_dir=None) -> ReferenceBank:
     """The reference bank of :func:`named_demo_file`."""
     return load_reference_bank(named_demo_file(name, seed=seed, count=count, cache_dir=cache_dir))
+
+
+def demo_file_of(demos: str | os.PathLike) -> Path:
+    """The file ``EnvConfig.demos`` names: a default set's cached file (:func:`named_demo_file`) for a set
+    name, else the path as given."""
+    return named_demo_file(str(demos)) if named_set(str(demos)) else Path(demos)
 
 
 def default_demo_file(category: str = "chair", *, seed: int = 0, count: int | None = None,
