@@ -12,6 +12,13 @@ They are the floor and the ceiling a learned policy is judged between (``robotmo
   holds the grasp (zero arm action); from the open start (``reset.start='open'``) it first
   reaches from the standoff to the grasp and closes the gripper, the base waiting for the contact.
   If the grasp and the set-up are right, this scores close to the best a policy could.
+- ``feedforward`` is the same agent without the feedback (``gain_pos = gain_yaw = 0``): the
+  best a controller that sees only what the policy sees does with a rigid grasp. It turns the
+  target velocity (the policy's observation ``[0:3]``, the reference's world velocity in the
+  current object-plane frame) into the base's twist through the lever arm from the base to the
+  object's root; with the grasp rigid, that arm is fixed by the arm's joint angles and the grasp
+  point, both known to the policy. No memory, so the drift of the object's pose is never taken
+  out: the ceiling of a memoryless policy with the paper's observation.
 - :class:`RandomAgent` draws uniform actions in [-1, 1]: a way to see the scene move.
 - :class:`TeleopAgent` (SD mode) stands in for the paper's two teleoperation baselines, an
   operator who is told the object's target velocity and drives the robot's *root* with it:
@@ -30,7 +37,7 @@ import math
 
 __all__ = ["AGENTS", "RandomAgent", "ScriptedAgent", "TeleopAgent", "ZeroAgent", "make_agent"]
 
-AGENTS = ("zero", "scripted", "random", "teleop_root", "teleop_root_arm")
+AGENTS = ("zero", "scripted", "feedforward", "random", "teleop_root", "teleop_root_arm")
 """Names ``make_agent`` and the CLI's ``--agent`` accept."""
 
 TELEOP_ROOT_COMPLIANCE = 0.9
@@ -279,6 +286,8 @@ def make_agent(name: str, env, *, seed: int = 0):
         return ZeroAgent(env)
     if name == "scripted":
         return ScriptedAgent(env)
+    if name == "feedforward":
+        return ScriptedAgent(env, gain_pos=0.0, gain_yaw=0.0)
     if name == "random":
         return RandomAgent(env, seed=seed)
     if name == "teleop_root":

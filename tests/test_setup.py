@@ -122,7 +122,7 @@ def test_evaluation_scores_each_worlds_own_first_episode():
 def test_agents_act_within_the_action_range():
     env = _env(num_envs=3)
     obs = env.get_observations()
-    assert set(AGENTS) == {"zero", "scripted", "random", "teleop_root", "teleop_root_arm"}
+    assert set(AGENTS) == {"zero", "scripted", "feedforward", "random", "teleop_root", "teleop_root_arm"}
     assert torch.count_nonzero(make_agent("zero", env)(obs)) == 0
     r = RandomAgent(env, seed=3)(obs)
     assert r.shape == (3, 13) and r.abs().max() <= 1.0 and torch.equal(r, RandomAgent(env, seed=3)(obs))
@@ -154,6 +154,21 @@ def test_scripted_agent_turns_the_objects_twist_into_the_base_twist():
                       -np.sin(yaw) * vb[:, 0] + np.cos(yaw) * vb[:, 1]], axis=-1)
     np.testing.assert_allclose(twist[:, :2], local, atol=1e-5)
     np.testing.assert_allclose(twist[:, 2], w[:, 2], atol=1e-6)
+
+
+def test_feedforward_agent_is_the_scripted_tracker_without_its_feedback():
+    """Moving the reference's pose away from the object changes the full tracker's command and not the
+    feed-forward agent's: it acts on the reference velocity (what the policy observes) alone."""
+    env = _env(num_envs=2)
+    ff, full = make_agent("feedforward", env), make_agent("scripted", env)
+    assert isinstance(ff, ScriptedAgent) and ff.gain_pos == 0.0 and ff.gain_yaw == 0.0
+    env.reference.frame.obj_lin_vel.assign(np.array([[0.3, -0.1, 0.0], [0.0, 0.2, 0.0]], dtype=np.float32))
+    ff0, full0 = ff.base_twist().clone(), full.base_twist().clone()
+    ref = env.reference.frame.obj_pos.numpy()
+    ref[:, :2] += np.array([0.5, -0.3], dtype=np.float32)
+    env.reference.frame.obj_pos.assign(ref)
+    torch.testing.assert_close(ff.base_twist(), ff0)
+    assert (full.base_twist() - full0).abs().max() > 0.1
 
 
 # ------------------------------------------------------------------------------------------- grasp

@@ -71,9 +71,10 @@ def first_episodes(env, policy, clip: np.ndarray, *, steps: int | None = None, d
         raise RuntimeError(f"{int(live.sum())} evaluation episodes did not end within their clips")
 
 
-def run_episodes(env, policy, clip: np.ndarray) -> dict:
+def run_episodes(env, policy, clip: np.ndarray, on_step=None) -> dict:
     """Play each world's first episode on ``clip`` (:func:`first_episodes`) and return each world's
-    own first-episode statistics, recorded at the step it ends.
+    own first-episode statistics, recorded at the step it ends. ``on_step(action, done, live)``, when
+    given, sees each step as :func:`first_episodes` yields it.
 
     Returns numpy arrays over worlds: ``score`` (the paper's tracking score over the clip's full
     horizon), ``score_alive`` (mean per-step score while it lasted), ``steps``, ``horizon`` and
@@ -83,7 +84,9 @@ def run_episodes(env, policy, clip: np.ndarray) -> dict:
     out = {k: np.full(W, np.nan) for k in ("score", "score_alive", "steps", "horizon", "max_tilt")}
     out["reason"] = np.zeros(W, dtype=np.int64)
     max_tilt = np.zeros(W)
-    for _, d, live in first_episodes(env, policy, clip):
+    for a, d, live in first_episodes(env, policy, clip):
+        if on_step is not None:
+            on_step(a, d, live)
         new = d & live
         if new.any():
             last = env.episode.stats
