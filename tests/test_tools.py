@@ -335,3 +335,33 @@ def test_pull_probe_splits_a_controllers_actions_and_endings_by_motion_mode():
     assert tracked["modes"]["backward"]["vx"] < -0.05 < 0.05 < tracked["modes"]["forward"]["vx"]
     with pytest.raises(ValueError, match="its modes are"):
         probe(agent="zero", demos="chair-n8", modes=("sideways",), clips=1, steps=2)
+
+
+def test_gap_probe_scores_the_policy_against_the_feed_forward_tracker_on_the_same_episodes(tmp_path):
+    """tools/gap_probe.py: the feed-forward row is `robotmover eval --agent feedforward` on the same clips
+    and noise; the command statistics count exactly the steps of the policy's first episodes; slope, bias
+    and correlation mean what their names say."""
+    import torch
+    from train_helpers import write_checkpoint
+
+    from robotmover.train.evaluate import evaluate
+
+    gap = _load("gap_probe")
+    p = np.array([0.1, -0.3, 0.5, 0.2])
+    c = gap._column_stats(0.5 * p + 0.1, p)
+    assert abs(c["slope"] - 0.5) < 1e-12 and abs(c["corr"] - 1.0) < 1e-12
+    assert abs(c["bias"] - np.mean(0.1 - 0.5 * p)) < 1e-12 and c["ff_mean_abs"] == np.abs(p).mean()
+    torch.manual_seed(0)
+    ckpt = write_checkpoint(tmp_path / "policy.pt")
+    r = gap.probe(ckpt, demos="chair-n8", clips=2, seeds=1, rows=("feedforward", "policy"))
+    assert list(r["rows"]) == ["feedforward", "policy"]
+    ff = evaluate(agent="feedforward", clips=2, seeds=1, device="cpu", demos="chair-n8")
+    assert abs(r["rows"]["feedforward"]["tracking_score_mean"] - ff["tracking_score_mean"]) < 1e-6
+    pol = r["rows"]["policy"]
+    assert pol["steps_counted"] == pol["episode_steps"] > 0
+    assert set(pol["base_commands"]) == {"vx", "vy", "wz"}
+    assert "base_commands" not in r["rows"]["feedforward"]
+    for row in r["rows"].values():
+        assert 0.0 <= row["tracking_score_mean"] <= 1.0
+    with pytest.raises(ValueError, match="unknown rollout"):
+        gap.probe(ckpt, rows=("policy", "arm"))
