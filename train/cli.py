@@ -120,7 +120,8 @@ def register(subparsers) -> None:
     e = subparsers.add_parser("eval", help="tracking score over reference clips x seeds (JSON + bar plot)",
                               description="Score a trained policy (--checkpoint) or a scripted agent (--agent: zero "
                                           "holds still, scripted knows the reference and the object and drives the "
-                                          "base, random) on the clips held out of training (--split eval), each "
+                                          "base, feedforward the same without its pose feedback (only what a policy "
+                                          "observes), random) on the clips held out of training (--split eval), each "
                                           "world's own first episode.")
     src = e.add_mutually_exclusive_group(required=True)
     src.add_argument("--checkpoint", help="checkpoint file or run folder")
