@@ -14,7 +14,10 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-__all__ = ["ActionMap", "Actions", "KinematicBase", "apply_actions", "integrate_kinematic_base", "ramp_base_twist"]
+from .geometry import heading_of, rotate_z
+
+__all__ = ["ActionMap", "Actions", "KinematicBase", "apply_actions", "integrate_kinematic_base", "object_frame_base",
+           "ramp_base_twist"]
 
 
 @wp.struct
@@ -59,6 +62,43 @@ def apply_actions(
         c = amap.motor_coord[m]
         if c >= 0:  # a welded motor (-1) has no servo
             joint_target_q[world * amap.coord_count + c] = wp.clamp(target, amap.motor_lower[m], amap.motor_upper[m])
+
+
+@wp.kernel(enable_backward=False)
+def object_frame_base(
+    body_q: wp.array[wp.transform],  # [world_count * body_count] world poses
+    body_count: int,
+    base_body: int,  # world-local bodies: the robot's root, the body that holds the object, the object
+    hand_body: int,
+    object_body: int,
+    length: wp.array[wp.int32],  # [world_count] steps into the episode (0: its first step)
+    # in/out
+    grasp: wp.array[wp.transform],  # [world_count] the object's root in the hand's frame, as held
+    base_command: wp.array[wp.spatial_vector],  # in: (vx, vy, ., ., ., wz) of the object; out: the base's
+):
+    """SD with ``ActionConfig.base_frame='object'`` (launch dim world_count): the policy's planar base
+    columns are the held object's desired twist (vx, vy in the object-plane frame, yaw rate wz), and
+    this turns them into the base's body-frame twist through the rigid-grasp lever arm,
+    ``v_b = v_o + w x (p_b - p_o)``, ``w_b = w``. The object's pose is not read after the episode's
+    first step: ``grasp`` records it in the hand's frame then, and later steps carry it along with the
+    hand (``p_o = T_hand * grasp``), which the robot knows from its own joints. The base's vz, wx, wy
+    columns pass through unchanged."""
+    world = wp.tid()
+    o = world * body_count
+    hand = body_q[o + hand_body]
+    if length[world] == 0:
+        grasp[world] = wp.transform_multiply(wp.transform_inverse(hand), body_q[o + object_body])
+    held = wp.transform_multiply(hand, grasp[world])
+    p_o = wp.transform_get_translation(held)
+    base = body_q[o + base_body]
+    p_b = wp.transform_get_translation(base)
+    cmd = base_command[world]
+    lin, ang = wp.spatial_top(cmd), wp.spatial_bottom(cmd)
+    w = ang[2]
+    v_o = rotate_z(wp.vec3(lin[0], lin[1], 0.0), heading_of(wp.transform_get_rotation(held)))
+    v_b = wp.vec3(v_o[0] - w * (p_b[1] - p_o[1]), v_o[1] + w * (p_b[0] - p_o[0]), 0.0)
+    local = rotate_z(v_b, -heading_of(wp.transform_get_rotation(base)))
+    base_command[world] = wp.spatial_vector(local[0], local[1], lin[2], ang[0], ang[1], w)
 
 
 @wp.kernel(enable_backward=False)
@@ -179,12 +219,20 @@ class Actions:
         self.nominal = z((world_count, m))
         self.base_command = z(world_count, wp.spatial_vector)
         self.base_twist = z(world_count, wp.spatial_vector)  # SD: the twist the base moves with (ramps to the command)
+        self.grasp = z(world_count, wp.transform)  # base_frame='object': the held object's root in the hand's frame
 
     def launch(self, joint_target_q):
         """PD targets (and SD's base command) from this step's actions."""
         wp.launch(apply_actions, dim=self.world_count, device=self.device,
                   inputs=[self.actions, self.amap, self.nominal],
                   outputs=[joint_target_q, self.base_command, self.processed])
+
+    def object_frame(self, body_q, body_count: int, base_body: int, hand_body: int, object_body: int, length):
+        """SD, ``base_frame='object'``: the base columns of this step's command from the held object's
+        desired twist to the base's (:func:`object_frame_base`); after :meth:`launch`."""
+        wp.launch(object_frame_base, dim=self.world_count, device=self.device,
+                  inputs=[body_q, int(body_count), int(base_body), int(hand_body), int(object_body), length],
+                  outputs=[self.grasp, self.base_command])
 
     def move_base(self, joint_q, joint_qd, dt: float):
         """SD, once per substep: ramp the base's twist toward the command and move the root by it."""

@@ -149,9 +149,10 @@ class ScriptedAgent:
         holding = wp.to_torch(env.gripper_contact).bool() & (length >= self.close_after)
         a[:, :6] *= holding[:, None].float()  # the base waits for the grasp
 
-    def base_twist(self, robot: int = 0):
+    def base_twist(self, robot: int = 0, frame: str | None = None):
         """The desired base twist (vx, vy, wz) of robot slot ``robot`` in its robot-plane frame,
-        [num_envs, 3] torch."""
+        [num_envs, 3] torch; in ``frame`` 'object' (default: the env's ``ActionConfig.base_frame``) the
+        object's desired twist in its plane frame instead, which the env turns into the base's."""
         import torch
         import warp as wp
 
@@ -179,6 +180,9 @@ class ScriptedAgent:
             v_cmd = torch.stack([c * cmd[:, 0] - s * cmd[:, 1], s * cmd[:, 0] + c * cmd[:, 1]], dim=-1)
             v = torch.where(use[:, None], v_cmd, v)
             w = torch.where(use, cmd[:, 2], w)
+        if (frame or self.env.config.action.base_frame) == "object":  # the env applies the lever arm
+            c, s = torch.cos(psi_o), torch.sin(psi_o)
+            return torch.stack([c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1], w], dim=-1)
         r = p_b[:, :2] - p_o[:, :2]
         vb = torch.stack([v[:, 0] - w * r[:, 1], v[:, 1] + w * r[:, 0]], dim=-1)
         c, s = torch.cos(psi_b), torch.sin(psi_b)
@@ -233,6 +237,9 @@ class TeleopAgent:
                              f"this env is in {env.config.mode!r} mode")
         if not 0.0 <= compliance < 1.0:
             raise ValueError(f"compliance must be in [0, 1), got {compliance}")
+        if env.config.action.base_frame != "robot":
+            raise ValueError("the teleoperation baselines command the robot's root (ActionConfig.base_frame='robot'); "
+                             f"this env's base columns command the held object (base_frame={env.config.action.base_frame!r})")
         self.env = env
         self.compliance = float(compliance)
         self.settle_steps = int(settle_steps)

@@ -238,6 +238,15 @@ class ActionConfig:
     grasps that exploration noise breaks (docs/results.md)."""
     base_ang_accel: float = 0.0
     """SD: the base's angular acceleration limit [rad/s^2]; 0: none."""
+    base_frame: str = "robot"
+    """SD: what the base columns (vx, vy, wz) command. 'robot' (default, the paper's): the robot root's
+    twist in its own frame. 'object': the held object's desired twist (vx, vy in the object-plane frame,
+    the frame of the observed target velocity; wz its yaw rate), turned into the root's twist through the
+    rigid-grasp lever arm (`kernels.action.object_frame_base`): the object's pose is the one held in the
+    hand at the episode's first step, carried along with the hand, so the policy still needs no object
+    state. Copying the observed target velocity into these columns is then the `feedforward` agent. A
+    deliberate departure from the paper's action, for the lever measured in docs/results.md ("What the
+    observation allows"); vz, wx, wy stay the root's. One robot per world."""
     fd_scale: tuple[float, ...] = (0.25,) * 12 + (0.3,) * 6 + (0.0325,)
     """FD: one target offset per motor [rad] (Spot: 12 leg, 6 arm, 1 gripper; the gripper's as in sd_scale)."""
 
@@ -246,6 +255,8 @@ class ActionConfig:
 
     def __post_init__(self):
         validate(self, clip=_POS, sd_scale=_NONNEG, fd_scale=_NONNEG, base_accel=_NONNEG, base_ang_accel=_NONNEG)
+        if self.base_frame not in ("robot", "object"):
+            raise ConfigError(f"ActionConfig.base_frame must be 'robot' or 'object', got {self.base_frame!r}")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -142,6 +142,11 @@ class MoveEnv:
         self.robot = self.robots[0]
         self.robot_actions = len(self.robot.action_names(cfg.mode))
         self.num_actions = self.robot_count * self.robot_actions  # robot 0's columns, then robot 1's
+        self._object_frame = cfg.action.base_frame == "object"
+        if self._object_frame and (cfg.mode != "sd" or self.robot_count != 1):
+            raise ValueError("ActionConfig.base_frame='object' turns SD's base columns into the held object's twist "
+                             f"for one robot; this env is in {cfg.mode!r} mode with {self.robot_count} robot(s) per "
+                             "world: use base_frame='robot'")
         scale = cfg.action.scale(cfg.mode)
         if len(scale) != self.robot_actions:
             raise ValueError(f"ActionConfig.{cfg.mode}_scale has {len(scale)} values; robot {self.robot_spec.name} "
@@ -519,6 +524,10 @@ class MoveEnv:
         """Actions to PD targets (and SD's base command), then the physics substeps."""
         for a in self.acts:
             a.launch(self.physics.control.joint_target_q)
+        if self._object_frame:
+            r = self.robot
+            self.act.object_frame(self.world.body_q, self.index.body_count, r.root_body, r.gripper_body,
+                                  self.index.object.body, self.episode.ep.length)
         move_base = None
         if self.config.mode == "sd":
             move_base = self.act.move_base if self.robot_count == 1 else self._move_bases

@@ -33,7 +33,7 @@ from robotmover.kernels import contact as kcontact
 from robotmover.kernels import obs as kobs
 from robotmover.kernels import reference as kref
 from robotmover.kernels import reward as kreward
-from robotmover.kernels.action import ActionMap, KinematicBase, apply_actions, integrate_kinematic_base
+from robotmover.kernels.action import ActionMap, KinematicBase, apply_actions, integrate_kinematic_base, object_frame_base
 from robotmover.kernels.state import WorldState
 
 SENTINEL = -12345.0
@@ -662,6 +662,49 @@ def test_target_velocity_and_observations_match_reference(device, welded):
 
 
 # ------------------------------------------------------------------------------------ actions
+def test_object_frame_base_turns_the_held_objects_twist_into_the_bases(device):
+    """base_frame='object': at an episode's first step the object's root is recorded in the hand's frame;
+    every step the object's pose is that record carried by the hand, the command's (vx, vy) is rotated
+    from its plane frame to the world, the base moves by v_o + w x (p_b - p_o) in its own plane frame, and
+    vz, wx, wy, wz pass through (float64 reference on fresh random poses)."""
+    rng = np.random.default_rng()
+    W, B, base_b, hand_b, obj_b = 6, 4, 0, 2, 3
+    body_q = random_transforms(rng, W * B).reshape(W, B, 7)
+    length = np.array([0, 4, 0, 1, 9, 0], dtype=np.int32)
+    grasp0 = random_transforms(rng, W, spread=0.5)
+    cmd = rng.normal(size=(W, 6))
+    bq = A(body_q.reshape(W * B, 7), wp.transform, device)
+    grasp = A(grasp0, wp.transform, device)
+    command = A(cmd, wp.spatial_vector, device)
+    wp.launch(object_frame_base, dim=W, device=device, inputs=[bq, B, base_b, hand_b, obj_b, A(length, wp.int32, device)],
+              outputs=[grasp, command])
+    hand, obj, base = body_q[:, hand_b], body_q[:, obj_b], body_q[:, base_b]
+    conj = hand[:, 3:] * np.array([-1.0, -1.0, -1.0, 1.0])
+    recorded = np.concatenate([qrot(conj, obj[:, :3] - hand[:, :3]), qmul(conj, obj[:, 3:])], axis=-1)
+    g = np.where((length == 0)[:, None], recorded, grasp0)
+    q_o = qmul(hand[:, 3:], g[:, 3:])
+    p_o = hand[:, :3] + qrot(hand[:, 3:], g[:, :3])
+
+    def heading(q):
+        x = qrot(q, np.broadcast_to([1.0, 0.0, 0.0], q[:, :3].shape))
+        return np.arctan2(x[:, 1], x[:, 0])
+
+    w = cmd[:, 5]
+    v_o = rotz(np.c_[cmd[:, 0], cmd[:, 1], np.zeros(W)], heading(q_o))
+    r = base[:, :3] - p_o
+    v_b = np.c_[v_o[:, 0] - w * r[:, 1], v_o[:, 1] + w * r[:, 0], np.zeros(W)]
+    local = rotz(v_b, -heading(base[:, 3:]))
+    out = command.numpy()
+    np.testing.assert_allclose(out[:, :2], local[:, :2], atol=1e-5)
+    np.testing.assert_allclose(out[:, 2:], cmd[:, 2:], atol=1e-6)
+    got = grasp.numpy()
+    np.testing.assert_allclose(got[length != 0], grasp0[length != 0], atol=1e-6)
+    # a quaternion and its negative are the same rotation
+    sign = np.sign(np.sum(got[:, 3:] * g[:, 3:], axis=-1, keepdims=True))
+    np.testing.assert_allclose(got[:, :3], g[:, :3], atol=1e-5)
+    np.testing.assert_allclose(got[:, 3:] * sign, g[:, 3:], atol=1e-5)
+
+
 @pytest.mark.parametrize("mode", ["sd", "fd", "sd-welded"])
 def test_apply_actions_match_reference(device, mode):
     rng = np.random.default_rng(15)

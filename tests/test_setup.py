@@ -171,6 +171,58 @@ def test_feedforward_agent_is_the_scripted_tracker_without_its_feedback():
     assert (full.base_twist() - full0).abs().max() > 0.1
 
 
+def test_object_frame_base_action_makes_copying_the_target_velocity_the_feed_forward_tracker():
+    """ActionConfig.base_frame='object': a policy that copies its observed target velocity into the base
+    columns moves the base as the feed-forward agent does in the default frame (the lever arm is in the
+    env, the object's pose carried with the hand), and tracks as well; in the default frame the same
+    copy is not that tracker. Bad combinations are refused by name."""
+    from robotmover.config import ActionConfig
+    from robotmover.errors import ConfigError
+    from robotmover.train.evaluate import evaluate
+
+    scores, first = {}, {}
+    for frame in ("object", "robot"):
+        env = _env(num_envs=2, seed=1000, demos="chair-n8", action=ActionConfig(base_frame=frame))  # evaluate()'s noise
+        clip = eval_clips(env.bank, 2, split="all")
+        scale = torch.tensor(env.config.action.sd_scale)
+        cols = [0, 1, 5]
+
+        ff = make_agent("feedforward", env)
+        commands, wants = [], []
+        if frame == "object":
+            with pytest.raises(ValueError, match="base_frame='object'"):
+                make_agent("teleop_root_arm", env)
+
+        def copy(obs):
+            wants.append(ff.base_twist(frame="robot").clone().numpy())  # the lever-arm map, on the same state
+            a = torch.zeros(env.num_envs, env.num_actions)
+            a[:, cols] = obs["policy"][:, :3] / scale[cols]
+            if frame == "object":  # there the feed-forward agent sends the object's twist: the copy
+                torch.testing.assert_close(ff(obs)[:, cols], a[:, cols], atol=1e-5, rtol=0)
+            return a
+
+        def step(a, d, live):
+            commands.append(env.act.base_command.numpy()[:, [0, 1, 5]].copy())
+
+        scores[frame] = run_episodes(env, copy, clip, on_step=step)["score"]
+        first[frame] = (np.asarray(commands[:40]), np.asarray(wants[:40]))  # clips start at rest
+        env.close()
+    got, want = first["object"]
+    assert np.abs(want).max() > 0.1
+    # exact while the grasp is as recorded; later the chair slips a little in the hand
+    np.testing.assert_allclose(got[:10], want[:10], atol=1e-3)
+    np.testing.assert_allclose(got, want, atol=0.03)
+    assert np.abs(got - want).mean() < 0.005
+    assert np.abs(first["robot"][0] - first["robot"][1]).max() > 0.05
+    ff_score = evaluate(agent="feedforward", clips=2, seeds=1, device="cpu", demos="chair-n8", split="all")
+    assert abs(scores["object"].mean() - ff_score["tracking_score_mean"]) < 0.03
+    assert scores["object"].mean() > scores["robot"].mean() + 0.05
+    with pytest.raises(ConfigError, match="base_frame"):
+        ActionConfig(base_frame="world")
+    with pytest.raises(ValueError, match="base_frame='object'"):
+        _env(num_envs=1, mode="fd", action=ActionConfig(base_frame="object"))
+
+
 # ------------------------------------------------------------------------------------------- grasp
 @pytest.mark.parametrize("obj", ["chair", "table", "stick", "thin_chair", "trash_cart"])
 def test_finger_pad_lies_flat_on_the_grasped_material_at_the_contact_angle(obj):
