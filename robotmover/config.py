@@ -243,8 +243,9 @@ class ActionConfig:
     twist in its own frame. 'object': the held object's desired twist (vx, vy in the object-plane frame,
     the frame of the observed target velocity; wz its yaw rate), turned into the root's twist through the
     rigid-grasp lever arm (`kernels.action.object_frame_base`): the object's pose is the one held in the
-    hand at the episode's first step, carried along with the hand, so the policy still needs no object
-    state. Copying the observed target velocity into these columns is then the `feedforward` agent. A
+    hand at the episode's first step (the reset's forward kinematics; from the open start, where the
+    open hand sits 3 cm off the grasp then), carried along with the hand, so the policy still needs no
+    object state. Copying the observed target velocity into these columns is then the `feedforward` agent. A
     deliberate departure from the paper's action, for the lever measured in docs/results.md ("What the
     observation allows"); vz, wx, wy stay the root's. One robot per world."""
     fd_scale: tuple[float, ...] = (0.25,) * 12 + (0.3,) * 6 + (0.0325,)
