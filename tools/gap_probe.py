@@ -49,7 +49,7 @@ def probe(checkpoint, *, demos: str | None = None, split: str = "eval", clips: i
     import numpy as np
     import torch
 
-    from robotmover.agents import ScriptedAgent
+    from robotmover.agents import make_agent
     from robotmover.env import MoveEnv
     from robotmover.train.checkpoint import env_config_of, load_checkpoint, policy_for
     from robotmover.train.evaluate import eval_clips, run_episodes, summarize
@@ -74,7 +74,7 @@ def probe(checkpoint, *, demos: str | None = None, split: str = "eval", clips: i
         try:
             if env.robot_count != 1:
                 raise ValueError("gap_probe reads one robot's SD action; these worlds hold two (chain=per_robot)")
-            ff = ScriptedAgent(env, gain_pos=0.0, gain_yaw=0.0)
+            ff = make_agent("feedforward", env)
             policy = None if row == "feedforward" else policy_for(env, data)
             cols = env.robot.motor_action(cfg.mode)
             arm = [cols[m] for m in env.robot.arm_motors]
@@ -82,19 +82,20 @@ def probe(checkpoint, *, demos: str | None = None, split: str = "eval", clips: i
             bound = float(cfg.action.clip)
             pairs = []
 
-            def act(obs):
-                s = ff(obs).clone()
-                if policy is None:
-                    return s
+            def mixed(obs):
                 a = policy(obs).clone()
+                if row == "policy_base_arm_held":
+                    a[:, arm] = 0.0
+                    return a
+                s = ff(obs)  # the feed-forward agent on the same state
                 if row == "policy":
                     pairs.append(((a.clamp(-bound, bound) * scale)[:, base_cols],
                                   (s.clamp(-bound, bound) * scale)[:, base_cols]))
-                elif row == "policy_arm_ff_base":
+                else:  # policy_arm_ff_base
                     a[:, base_cols] = s[:, base_cols]
-                elif row == "policy_base_arm_held":
-                    a[:, arm] = 0.0
                 return a
+
+            act = ff if row == "feedforward" else mixed
 
             clip = np.tile(eval_clips(env.bank, clips, split=split), seeds)
             lives = []
