@@ -24,7 +24,6 @@ def probe(checkpoint=None, agent=None, *, clips: int = 10, seeds: int = 1, devic
           seed: int = 1000, steps: int | None = None) -> dict:
     import numpy as np
 
-    from robotmover.config import EnvConfig
     from robotmover.env import MoveEnv
     from robotmover.train.checkpoint import env_config_of, load_checkpoint, policy_for
     from robotmover.train.evaluate import eval_clips, first_episodes
@@ -33,7 +32,7 @@ def probe(checkpoint=None, agent=None, *, clips: int = 10, seeds: int = 1, devic
         raise ValueError("action_probe needs --checkpoint or --agent (one of them)")
     changes = dict(num_envs=clips * seeds, seed=seed, device=device)
     data = load_checkpoint(checkpoint) if checkpoint is not None else None
-    cfg = env_config_of(data, **changes) if data is not None else EnvConfig(**changes)
+    cfg = env_config_of(data, **changes)
     if cfg.mode != "sd":
         raise ValueError(f"action_probe reads the SD action layout; this policy was trained in {cfg.mode!r}")
     env = MoveEnv(cfg)

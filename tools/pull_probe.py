@@ -32,7 +32,6 @@ def probe(checkpoint=None, agent=None, *, demos: str = "chair-seed1", modes=("ba
           clips: int = 6, seeds: int = 1, device: str = "cpu", seed: int = 1000, steps: int | None = None) -> dict:
     import numpy as np
 
-    from robotmover.config import EnvConfig
     from robotmover.demos import demo_file_of, load_demos
     from robotmover.env import MoveEnv
     from robotmover.kernels.episode import REASON_BITS
@@ -61,7 +60,7 @@ def probe(checkpoint=None, agent=None, *, demos: str = "chair-seed1", modes=("ba
     labels = np.tile(np.concatenate([[m] * len(picked[m]) for m in modes]), seeds)
     data = load_checkpoint(checkpoint) if checkpoint is not None else None
     changes = dict(num_envs=len(ids), seed=seed, device=device, demos=demos)
-    cfg = env_config_of(data, **changes) if data is not None else EnvConfig(**changes)
+    cfg = env_config_of(data, **changes)
     if cfg.mode != "sd":
         raise ValueError(f"pull_probe reads the SD action layout; this controller runs in {cfg.mode!r}")
     env = MoveEnv(cfg)

@@ -101,7 +101,7 @@ def _base_env(data, device, *, mode=None):
 
     from .checkpoint import env_config_of
 
-    cfg = env_config_of(data) if data is not None else EnvConfig(mode=mode or "sd")
+    cfg = env_config_of(data, fallback=EnvConfig(mode=mode or "sd"))
     return dataclasses.replace(cfg, device=device) if device is not None else cfg
 
 

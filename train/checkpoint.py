@@ -487,9 +487,15 @@ def config_from_json(path) -> TrainConfig:
     return Run(pathlib.Path(path).parent).read_config()
 
 
-def env_config_of(checkpoint: dict, **changes):
-    """The EnvConfig a checkpoint was trained with, with ``changes`` applied."""
-    cfg = config_from_dict(checkpoint["config"]).env
+def env_config_of(checkpoint: dict | None, *, fallback=None, **changes):
+    """The EnvConfig a checkpoint was trained with, with ``changes`` applied. Without a checkpoint (a
+    scripted agent drives the env) it is ``fallback`` (default: ``EnvConfig()``) with the changes."""
+    if checkpoint is None:
+        from robotmover.config import EnvConfig
+
+        cfg = fallback if fallback is not None else EnvConfig()
+    else:
+        cfg = config_from_dict(checkpoint["config"]).env
     return dataclasses.replace(cfg, **changes)
 
 

@@ -143,9 +143,6 @@ def evaluate(checkpoint=None, *, agent: str | None = None, env_config=None, clip
     ``split="all"``). Returns a summary dict (mean/std tracking score, per-episode scores, how the
     episodes ended).
     """
-    import dataclasses
-
-    from robotmover.config import EnvConfig
     from robotmover.env import MoveEnv
 
     if (checkpoint is None) == (agent is None):
@@ -158,8 +155,7 @@ def evaluate(checkpoint=None, *, agent: str | None = None, env_config=None, clip
     if demos is not None:
         changes["demos"] = str(demos)
     data = load_checkpoint(checkpoint) if checkpoint is not None else None
-    cfg = env_config_of(data, **changes) if data is not None else \
-        dataclasses.replace(env_config or EnvConfig(), **changes)
+    cfg = env_config_of(data, fallback=env_config, **changes)
     env = MoveEnv(cfg)
     try:
         policy = policy_for(env, data, agent, seed=seed)

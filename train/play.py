@@ -93,7 +93,7 @@ def play(checkpoint=None, *, policy: Callable | None = None, agent: str | None =
         changes["device"] = device
     if object_name is not None:
         changes["object"] = object_name
-    base = env_config_of(data) if data is not None else env_config
+    base = env_config_of(data, fallback=env_config)
     if target_velocity is not None:  # a command can outlast any clip
         changes["termination"] = dataclasses.replace(base.termination, episode_length_s=seconds + 1)
     env = MoveEnv(dataclasses.replace(base, **changes))
