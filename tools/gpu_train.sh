@@ -75,10 +75,12 @@ for d in runs/gpu/*/; do
 import csv, json, pathlib, sys
 d = pathlib.Path(sys.argv[1]); rows = list(csv.DictReader(open(d / "progress.csv")))
 last = rows[-1] if rows else {}
+quick = [float(r["eval_score"]) for r in rows if r.get("eval_score", "nan") not in ("", "nan")]  # the quick validation
+q = f"quick eval last {quick[-1]:.3f} max {max(quick):.3f}" if quick else "no quick eval"
 for tag, f in (("latest", d / "eval.json"), ("best", d / "best" / "eval.json")):
     e = json.loads(f.read_text()) if f.exists() else {}
     print(f"{d.name + ' ' + tag:<34} {last.get('iteration', '?'):>9} {e.get('tracking_score_mean', float('nan')):8.3f} "
           f"{e.get('tracking_score_std', float('nan')):8.3f}  {last.get('steps_per_s', '?')} steps/s  "
-          f"ended {e.get('ended_by', {})}")
+          f"{q}  ended {e.get('ended_by', {})}")
 PY
 done
