@@ -77,6 +77,8 @@ d = pathlib.Path(sys.argv[1]); rows = list(csv.DictReader(open(d / "progress.csv
 last = rows[-1] if rows else {}
 quick = [float(r["eval_score"]) for r in rows if r.get("eval_score", "nan") not in ("", "nan")]  # the quick validation
 q = f"quick eval last {quick[-1]:.3f} max {max(quick):.3f}" if quick else "no quick eval"
+tail = [float(r["tracking_score"]) for r in rows[-10:]]  # the training episodes' score, 4096 worlds each
+q += f"  training-episode score (last {len(tail)} it.) {sum(tail) / len(tail):.3f}" if tail else ""
 for tag, f in (("latest", d / "eval.json"), ("best", d / "best" / "eval.json")):
     e = json.loads(f.read_text()) if f.exists() else {}
     print(f"{d.name + ' ' + tag:<34} {last.get('iteration', '?'):>9} {e.get('tracking_score_mean', float('nan')):8.3f} "
