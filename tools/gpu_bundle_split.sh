@@ -4,6 +4,8 @@
 # the tracked tree is ~31 MiB (it grows with docs/results/) and the last call also carries the Warp kernel
 # cache (3.9 MiB as tools/warp_aot_cache.py builds it; 12.3 MiB as a device packs its own).
 #   tools/gpu_bundle_split.sh [.gpu-bundle] [45M]   ->  b1/part.00 b2/part.01 b3/part.02 (same bytes)
+#   TRIM=1 tools/gpu_bundle_split.sh .gpu-bundle auto  ->  the fewest equal parts that each fit a call beside the
+#       tracked tree and the 3.9 MiB CPU-built kernel cache (5 MiB kept free): at 35 MiB (2026-12-22), four of 21.6 MiB.
 #   TRIM=1 tools/gpu_bundle_split.sh .gpu-bundle 38M  ->  b1, b2, b3: first repacks the bundle without what a
 #       training run never imports (MuJoCo's Studio GUI and Filament renderer, Newton's examples, test files),
 #       92.3 -> 86.4 MiB. Each call carries one part beside the tracked tree, under 64 MiB in all: with the
@@ -14,6 +16,9 @@
 set -euo pipefail
 dir=${1:-.gpu-bundle}; size=${2:-45M}
 root=$(git -C "$(dirname "$0")" rev-parse --show-toplevel 2>/dev/null || true)
+tree_bytes() {  # the tracked tree, which travels with every call
+  git -C "$root" ls-files -z | (cd "$root" && xargs -0 stat -c %s 2>/dev/null) | awk '{s+=$1} END {print s+0}'
+}
 cd "$dir"
 tmp=$(mktemp -d .split.XXXX)
 src=(p1/part.* p2/part.*)
@@ -25,6 +30,13 @@ if [[ ${TRIM:-0} == 1 ]]; then
   tar -C "$tmp/site" -cf - . | xz -9 -T0 >"$tmp/trimmed.tar.xz"
   rm -rf "$tmp/site"
   src=("$tmp/trimmed.tar.xz")
+fi
+if [[ $size == auto ]]; then  # the fewest calls: equal parts, each beside the tree and a 5 MiB kernel cache under 64 MiB
+  [[ -n $root ]] || { echo "size auto needs the repository (run the script from its checkout)" >&2; exit 2; }
+  total=$(cat "${src[@]}" | wc -c); room=$(( 64 * 1048576 - $(tree_bytes) - 5 * 1048576 ))
+  (( room > 1048576 )) || { echo "the tracked tree leaves no room for a bundle part in a 64 MiB call" >&2; exit 1; }
+  n=$(( (total + room - 1) / room )); size=$(( (total + n - 1) / n ))
+  echo "auto: $n parts of $(( size / 1048576 )) MiB beside a $(( $(tree_bytes) / 1048576 )) MiB tree"
 fi
 cat "${src[@]}" | split -b "$size" -d -a 2 - "$tmp/part."
 rm -f "$tmp/trimmed.tar.xz"
@@ -38,7 +50,7 @@ else
 fi
 du -sh b* | tr '\t' ' '
 if [[ -n $root ]]; then  # a part travels beside the tracked tree: together at most 64 MiB per call
-  tree=$(git -C "$root" ls-files -z | (cd "$root" && xargs -0 stat -c %s 2>/dev/null) | awk '{s+=$1} END {print s+0}')
+  tree=$(tree_bytes)
   for f in b*/part.*; do
     (( $(stat -c %s "$f") + tree > 64 * 1048576 )) && echo "warning: $f and the tracked tree ($(( tree / 1048576 )) MiB) pass a call's 64 MiB: split smaller" >&2
   done
