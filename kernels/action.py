@@ -16,8 +16,8 @@ import warp as wp
 
 from .geometry import heading_of, rotate_z
 
-__all__ = ["ActionMap", "Actions", "KinematicBase", "apply_actions", "integrate_kinematic_base", "object_frame_base",
-           "ramp_base_twist"]
+__all__ = ["ActionMap", "Actions", "KinematicBase", "ObjectFrameBases", "apply_actions", "integrate_kinematic_base",
+           "object_frame_bases", "ramp_base_twist"]
 
 
 @wp.struct
@@ -65,40 +65,63 @@ def apply_actions(
 
 
 @wp.kernel(enable_backward=False)
-def object_frame_base(
+def object_frame_bases(
     body_q: wp.array[wp.transform],  # [world_count * body_count] world poses
     body_count: int,
-    base_body: int,  # world-local bodies: the robot's root, the body that holds the object, the object
-    hand_body: int,
+    base_body: wp.array[wp.int32],  # [robot_count] world-local root of each robot
+    hand_body: wp.array[wp.int32],  # [robot_count] world-local body of each robot that holds the object
     object_body: int,
     length: wp.array[wp.int32],  # [world_count] steps into the episode (0: its first step)
     # in/out
-    grasp: wp.array[wp.transform],  # [world_count] the object's root in the hand's frame, as held
-    base_command: wp.array[wp.spatial_vector],  # in: (vx, vy, ., ., ., wz) of the object; out: the base's
+    grasp: wp.array2d[wp.transform],  # [world_count, robot_count] the object's root in each hand's frame, as held
+    base_command: wp.array2d[wp.spatial_vector],  # [world_count, robot_count] in: (vx, vy, ., ., ., wz) of the
+    # object; out: each base's
 ):
-    """SD with ``ActionConfig.base_frame='object'`` (launch dim world_count): the policy's planar base
+    """SD with ``ActionConfig.base_frame='object'`` (launch dim world_count): each robot's planar base
     columns are the held object's desired twist (vx, vy in the object-plane frame, yaw rate wz), and
-    this turns them into the base's body-frame twist through the rigid-grasp lever arm,
-    ``v_b = v_o + w x (p_b - p_o)``, ``w_b = w``. The object's pose is not read after the episode's
-    first step: ``grasp`` records it in the hand's frame then, and later steps carry it along with the
-    hand (``p_o = T_hand * grasp``), which the robot knows from its own joints. The base's vz, wx, wy
-    columns pass through unchanged."""
+    this turns them into every base's body-frame twist through the rigid-grasp lever arm,
+    ``v_b = v_o + w x (p_b - p_o)``, ``w_b = w``.
+
+    The object's pose is not read after the episode's first step: ``grasp`` records it in each hand's
+    frame then, and later steps carry it along with that hand (``p_o = T_hand * grasp``), which the
+    robot knows from its own joints. With several robots (robot_count > 1) the world moves ONE
+    object twist: each robot's (vx, vy) is rotated to the world by the object heading its own grasp
+    carries, and the robots' world-frame object twists are averaged (v_o, w), about the mean of their
+    estimates of the object's root (p_o); every base then moves with that one rigid motion through
+    its own lever arm, so the bases' velocities never differ by more than the object's rotation
+    makes them (``v_b1 - v_b0 = w x (p_b1 - p_b0)``) and the arms no longer absorb a difference
+    between them. One robot is the mean of one: its own command. Each base's vz, wx, wy columns
+    pass through unchanged.
+    """
     world = wp.tid()
+    robot_count = base_body.shape[0]
     o = world * body_count
-    hand = body_q[o + hand_body]
-    if length[world] == 0:
-        grasp[world] = wp.transform_multiply(wp.transform_inverse(hand), body_q[o + object_body])
-    held = wp.transform_multiply(hand, grasp[world])
-    p_o = wp.transform_get_translation(held)
-    base = body_q[o + base_body]
-    p_b = wp.transform_get_translation(base)
-    cmd = base_command[world]
-    lin, ang = wp.spatial_top(cmd), wp.spatial_bottom(cmd)
-    w = ang[2]
-    v_o = rotate_z(wp.vec3(lin[0], lin[1], 0.0), heading_of(wp.transform_get_rotation(held)))
-    v_b = wp.vec3(v_o[0] - w * (p_b[1] - p_o[1]), v_o[1] + w * (p_b[0] - p_o[0]), 0.0)
-    local = rotate_z(v_b, -heading_of(wp.transform_get_rotation(base)))
-    base_command[world] = wp.spatial_vector(local[0], local[1], lin[2], ang[0], ang[1], w)
+    first = length[world] == 0
+    # the robots' commands as one object twist in the world, about the mean of their object estimates
+    v_sum = wp.vec3(0.0, 0.0, 0.0)
+    p_sum = wp.vec3(0.0, 0.0, 0.0)
+    w_sum = float(0.0)
+    for r in range(robot_count):
+        hand = body_q[o + hand_body[r]]
+        if first:
+            grasp[world, r] = wp.transform_multiply(wp.transform_inverse(hand), body_q[o + object_body])
+        held = wp.transform_multiply(hand, grasp[world, r])
+        lin = wp.spatial_top(base_command[world, r])
+        v_sum = v_sum + rotate_z(wp.vec3(lin[0], lin[1], 0.0), heading_of(wp.transform_get_rotation(held)))
+        w_sum = w_sum + wp.spatial_bottom(base_command[world, r])[2]
+        p_sum = p_sum + wp.transform_get_translation(held)
+    inv = 1.0 / float(robot_count)
+    v_o = v_sum * inv
+    w = w_sum * inv
+    p_o = p_sum * inv
+    for r in range(robot_count):
+        base = body_q[o + base_body[r]]
+        p_b = wp.transform_get_translation(base)
+        v_b = wp.vec3(v_o[0] - w * (p_b[1] - p_o[1]), v_o[1] + w * (p_b[0] - p_o[0]), 0.0)
+        local = rotate_z(v_b, -heading_of(wp.transform_get_rotation(base)))
+        cmd = base_command[world, r]
+        lin, ang = wp.spatial_top(cmd), wp.spatial_bottom(cmd)
+        base_command[world, r] = wp.spatial_vector(local[0], local[1], lin[2], ang[0], ang[1], w)
 
 
 @wp.kernel(enable_backward=False)
@@ -197,10 +220,12 @@ class Actions:
         scale: [action_count] per-column scale; ``clip`` the bound actions are clipped to first.
         base: SD's kinematic root (its twist is the first 6 columns), or None (FD: no base twist).
         accel: (linear [m/s^2], angular [rad/s^2]) limits of the base's twist change; 0: none.
+        base_command: [world_count] spatial_vector array the base command is written to (a column of
+            :class:`ObjectFrameBases`' buffer, whose kernel rewrites it from the object's twist), or None: its own.
     """
 
     def __init__(self, world_count: int, *, motor_action, motor_coord, lower, upper, scale, clip: float,
-                 coord_count: int, base: KinematicBase | None, accel, device):
+                 coord_count: int, base: KinematicBase | None, accel, device, base_command=None):
         def arr(values, dtype):
             return wp.array(np.asarray(values), dtype=dtype, device=device)
 
@@ -217,22 +242,14 @@ class Actions:
         self.world_count = world_count
         self.actions, self.prev_actions, self.processed = z((world_count, n)), z((world_count, n)), z((world_count, n))
         self.nominal = z((world_count, m))
-        self.base_command = z(world_count, wp.spatial_vector)
+        self.base_command = z(world_count, wp.spatial_vector) if base_command is None else base_command
         self.base_twist = z(world_count, wp.spatial_vector)  # SD: the twist the base moves with (ramps to the command)
-        self.grasp = z(world_count, wp.transform)  # base_frame='object': the held object's root in the hand's frame
 
     def launch(self, joint_target_q):
         """PD targets (and SD's base command) from this step's actions."""
         wp.launch(apply_actions, dim=self.world_count, device=self.device,
                   inputs=[self.actions, self.amap, self.nominal],
                   outputs=[joint_target_q, self.base_command, self.processed])
-
-    def object_frame(self, body_q, body_count: int, base_body: int, hand_body: int, object_body: int, length):
-        """SD, ``base_frame='object'``: the base columns of this step's command from the held object's
-        desired twist to the base's (:func:`object_frame_base`); after :meth:`launch`."""
-        wp.launch(object_frame_base, dim=self.world_count, device=self.device,
-                  inputs=[body_q, int(body_count), int(base_body), int(hand_body), int(object_body), length],
-                  outputs=[self.grasp, self.base_command])
 
     def move_base(self, joint_q, joint_qd, dt: float):
         """SD, once per substep: ramp the base's twist toward the command and move the root by it."""
@@ -245,3 +262,39 @@ class Actions:
         """Keep this step's actions for the next step's action-rate term."""
         wp.copy(self.prev_actions, self.actions)
 
+
+
+class ObjectFrameBases:
+    """SD, ``ActionConfig.base_frame='object'``: the world's robots' base commands in one
+    [world_count, robot_count] buffer (robot r's :class:`Actions` writes column r) and each hand's
+    record of the held object, turned from the object's twist into every base's by
+    :func:`object_frame_bases`: one robot's own lever arm, or for several robots one rigid motion of
+    the object that every base follows.
+
+    Args:
+        world_count: worlds.
+        base_body, hand_body: [robot_count] world-local root and holding body of each robot.
+        object_body: the object's world-local body; ``body_count`` bodies per world.
+    """
+
+    def __init__(self, world_count: int, *, base_body, hand_body, object_body: int, body_count: int, device):
+        robot_count = len(base_body)
+        if len(hand_body) != robot_count:
+            raise ValueError(f"{robot_count} robots' roots but {len(hand_body)} hands")
+        self.world_count, self.robot_count, self.device = world_count, robot_count, device
+        self.base_body = wp.array(np.asarray(base_body, dtype=np.int32), dtype=wp.int32, device=device)
+        self.hand_body = wp.array(np.asarray(hand_body, dtype=np.int32), dtype=wp.int32, device=device)
+        self.object_body, self.body_count = int(object_body), int(body_count)
+        self.base_command = wp.zeros((world_count, robot_count), dtype=wp.spatial_vector, device=device)
+        self.grasp = wp.zeros((world_count, robot_count), dtype=wp.transform, device=device)
+
+    def robot_command(self, robot: int):
+        """Robot ``robot``'s base command, a [world_count] view of the shared buffer (for its :class:`Actions`)."""
+        return self.base_command[:, robot]
+
+    def launch(self, body_q, length):
+        """The base columns of this step's commands from the object's desired twist to every base's;
+        after every robot's :meth:`Actions.launch`."""
+        wp.launch(object_frame_bases, dim=self.world_count, device=self.device,
+                  inputs=[body_q, self.body_count, self.base_body, self.hand_body, self.object_body, length],
+                  outputs=[self.grasp, self.base_command])

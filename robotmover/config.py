@@ -242,7 +242,7 @@ class ActionConfig:
     """SD: what the base columns (vx, vy, wz) command. 'robot' (default, the paper's): the robot root's
     twist in its own frame. 'object': the held object's desired twist (vx, vy in the object-plane frame,
     the frame of the observed target velocity; wz its yaw rate), turned into the root's twist through the
-    rigid-grasp lever arm (`kernels.action.object_frame_base`): the object's pose is the one held in the
+    rigid-grasp lever arm (`kernels.action.object_frame_bases`): the object's pose is the one held in the
     hand at the episode's first step (the reset's forward kinematics; from the open start, where the
     open hand sits 3 cm off the grasp then), carried along with the hand, so the policy still needs no
     object state. Copying the observed target velocity into these columns is then the `feedforward` agent. A

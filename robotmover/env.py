@@ -133,6 +133,11 @@ class MoveEnv:
         from robotmover.scenes.builder import WorldSpec, build_worlds
 
         cfg = self.config
+        self._object_frame = cfg.action.base_frame == "object"
+        if self._object_frame and (cfg.mode != "sd" or self.robot_count != 1):
+            raise ValueError("ActionConfig.base_frame='object' turns SD's base columns into the held object's twist "
+                             f"for one robot; this env is in {cfg.mode!r} mode with {self.robot_count} robot(s) per "
+                             "world: use base_frame='robot'")
         self.worlds = build_worlds(self.num_envs, WorldSpec(
             object=self.object_spec, robot=self.robot_spec, kinematic_base=(cfg.mode == "sd"),
             legs_touch_ground=cfg.legs_touch_ground, weld_legs=cfg.welds_legs, robot_count=self.robot_count),
@@ -142,11 +147,6 @@ class MoveEnv:
         self.robot = self.robots[0]
         self.robot_actions = len(self.robot.action_names(cfg.mode))
         self.num_actions = self.robot_count * self.robot_actions  # robot 0's columns, then robot 1's
-        self._object_frame = cfg.action.base_frame == "object"
-        if self._object_frame and (cfg.mode != "sd" or self.robot_count != 1):
-            raise ValueError("ActionConfig.base_frame='object' turns SD's base columns into the held object's twist "
-                             f"for one robot; this env is in {cfg.mode!r} mode with {self.robot_count} robot(s) per "
-                             "world: use base_frame='robot'")
         scale = cfg.action.scale(cfg.mode)
         if len(scale) != self.robot_actions:
             raise ValueError(f"ActionConfig.{cfg.mode}_scale has {len(scale)} values; robot {self.robot_spec.name} "
@@ -169,6 +169,16 @@ class MoveEnv:
 
         W, R, dev, cfg = self.num_envs, self.robot_count, self.wp_device, self.config
         self.term_names = TERMS
+        # base_frame='object': every robot's base command in one [world, robot] buffer, the object's
+        # twist turned into each base's there (with two robots, one rigid motion of the object)
+        self.object_frame = None
+        if self._object_frame:
+            from robotmover.kernels.action import ObjectFrameBases
+
+            self.object_frame = ObjectFrameBases(W, base_body=[r.root_body for r in self.robots],
+                                                 hand_body=[r.gripper_body for r in self.robots],
+                                                 object_body=self.index.object.body,
+                                                 body_count=self.index.body_count, device=dev)
         self.acts = [self._make_actions(r) for r in range(R)]
         self.act = self.acts[0]
         self.contact = Contact(W, len(self.index.robots), len(self.robot.bodies), len(self.robot.foot_shapes),
@@ -218,10 +228,12 @@ class MoveEnv:
         home = np.asarray(r.home, dtype=np.float32)  # a welded motor (dof -1) is held at home
         lower = np.where(dofs >= 0, m.joint_limit_lower.numpy()[np.maximum(dofs, 0)], home)
         upper = np.where(dofs >= 0, m.joint_limit_upper.numpy()[np.maximum(dofs, 0)], home)
+        shared = None if self.object_frame is None else self.object_frame.robot_command(slot)
         return Actions(self.num_envs, motor_action=r.motor_action(cfg.mode), motor_coord=r.motor_coord,
                        lower=lower, upper=upper,
                        scale=self.action_scale(slot), clip=cfg.action.clip, coord_count=self.index.coord_count,
-                       base=base, accel=(cfg.action.base_accel, cfg.action.base_ang_accel), device=self.wp_device)
+                       base=base, accel=(cfg.action.base_accel, cfg.action.base_ang_accel), device=self.wp_device,
+                       base_command=shared)
 
     def action_scale(self, slot: int = 0) -> tuple[float, ...]:
         """Each action column's scale as the env applies it: ``ActionConfig``'s, except the open start's
@@ -524,10 +536,8 @@ class MoveEnv:
         """Actions to PD targets (and SD's base command), then the physics substeps."""
         for a in self.acts:
             a.launch(self.physics.control.joint_target_q)
-        if self._object_frame:
-            r = self.robot
-            self.act.object_frame(self.world.body_q, self.index.body_count, r.root_body, r.gripper_body,
-                                  self.index.object.body, self.episode.ep.length)
+        if self.object_frame is not None:
+            self.object_frame.launch(self.world.body_q, self.episode.ep.length)
         move_base = None
         if self.config.mode == "sd":
             move_base = self.act.move_base if self.robot_count == 1 else self._move_bases

@@ -148,3 +148,38 @@ def chain_error(ref_dirs, robot_dirs, robot_node_count, alpha):
 
 def to_plane(v, heading):
     return to_object_plane(np.asarray(v, dtype=np.float64), np.asarray(heading, dtype=np.float64))
+
+
+def heading(q):
+    """Yaw [rad] of the body x axis of (x, y, z, w) quaternions [..., 4]."""
+    x = qrot(q, np.broadcast_to([1.0, 0.0, 0.0], np.shape(q)[:-1] + (3,)))
+    return np.arctan2(x[..., 1], x[..., 0])
+
+
+def object_frame_bases_reference(body_q, length, grasp0, cmd, base_body, hand_body, object_body):
+    """``object_frame_bases``: each robot's (vx, vy) command is the object's velocity in the object-plane
+    frame its own hand carries (the object's root recorded in the hand's frame at length 0), the world
+    moves the mean of the robots' world-frame object twists about the mean of their object positions,
+    and each base gets that rigid motion at its own root, in its own plane frame.
+
+    body_q [W, B, 7], length [W], grasp0 [W, R, 7] (the record kept when length != 0), cmd [W, R, 6],
+    base_body / hand_body [R]. Returns (commands [W, R, 6], grasp [W, R, 7])."""
+    body_q, cmd = np.asarray(body_q, dtype=np.float64), np.asarray(cmd, dtype=np.float64)
+    hand, obj = body_q[:, hand_body], body_q[:, None, object_body]  # [W, R, 7], [W, 1, 7]
+    conj = hand[..., 3:] * np.array([-1.0, -1.0, -1.0, 1.0])
+    recorded = np.concatenate([qrot(conj, obj[..., :3] - hand[..., :3]), qmul(conj, np.broadcast_to(obj[..., 3:],
+                                                                                                  conj.shape))], -1)
+    grasp = np.where((np.asarray(length) == 0)[:, None, None], recorded, grasp0)
+    p_held = hand[..., :3] + qrot(hand[..., 3:], grasp[..., :3])
+    psi_held = heading(qmul(hand[..., 3:], grasp[..., 3:]))
+    v_o = rotz(np.concatenate([cmd[..., :2], np.zeros(cmd.shape[:2] + (1,))], -1), psi_held).mean(axis=1)
+    w = cmd[..., 5].mean(axis=1)
+    p_o = p_held.mean(axis=1)
+    base = body_q[:, base_body]
+    r = base[..., :3] - p_o[:, None]
+    v_b = np.stack([v_o[:, None, 0] - w[:, None] * r[..., 1], v_o[:, None, 1] + w[:, None] * r[..., 0],
+                    np.zeros(r.shape[:2])], -1)
+    local = rotz(v_b, -heading(base[..., 3:]))
+    out = cmd.copy()
+    out[..., :2], out[..., 5] = local[..., :2], w[:, None]
+    return out, grasp

@@ -15,6 +15,8 @@ from reference import (
     align_point,
     chain_error,
     contact_reference,
+    heading,
+    object_frame_bases_reference,
     object_error,
     qmul,
     qrot,
@@ -33,7 +35,8 @@ from robotmover.kernels import contact as kcontact
 from robotmover.kernels import obs as kobs
 from robotmover.kernels import reference as kref
 from robotmover.kernels import reward as kreward
-from robotmover.kernels.action import ActionMap, KinematicBase, apply_actions, integrate_kinematic_base, object_frame_base
+from robotmover.kernels.action import (ActionMap, KinematicBase, apply_actions, integrate_kinematic_base,
+                                       object_frame_bases)
 from robotmover.kernels.state import WorldState
 
 SENTINEL = -12345.0
@@ -666,7 +669,8 @@ def test_object_frame_base_turns_the_held_objects_twist_into_the_bases(device):
     """base_frame='object': at an episode's first step the object's root is recorded in the hand's frame;
     every step the object's pose is that record carried by the hand, the command's (vx, vy) is rotated
     from its plane frame to the world, the base moves by v_o + w x (p_b - p_o) in its own plane frame, and
-    vz, wx, wy, wz pass through (float64 reference on fresh random poses)."""
+    vz, wx, wy, wz pass through (float64 reference on fresh random poses). One robot: the kernel's
+    [world, robot] buffers with one column."""
     rng = np.random.default_rng()
     W, B, base_b, hand_b, obj_b = 6, 4, 0, 2, 3
     body_q = random_transforms(rng, W * B).reshape(W, B, 7)
@@ -674,21 +678,18 @@ def test_object_frame_base_turns_the_held_objects_twist_into_the_bases(device):
     grasp0 = random_transforms(rng, W, spread=0.5)
     cmd = rng.normal(size=(W, 6))
     bq = A(body_q.reshape(W * B, 7), wp.transform, device)
-    grasp = A(grasp0, wp.transform, device)
-    command = A(cmd, wp.spatial_vector, device)
-    wp.launch(object_frame_base, dim=W, device=device, inputs=[bq, B, base_b, hand_b, obj_b, A(length, wp.int32, device)],
-              outputs=[grasp, command])
+    grasp = A(grasp0[:, None], wp.transform, device)
+    command = A(cmd[:, None], wp.spatial_vector, device)
+    wp.launch(object_frame_bases, dim=W, device=device,
+              inputs=[bq, B, A([base_b], wp.int32, device), A([hand_b], wp.int32, device), obj_b,
+                      A(length, wp.int32, device)], outputs=[grasp, command])
+    grasp, command = grasp.reshape((W,)), command.reshape((W,))
     hand, obj, base = body_q[:, hand_b], body_q[:, obj_b], body_q[:, base_b]
     conj = hand[:, 3:] * np.array([-1.0, -1.0, -1.0, 1.0])
     recorded = np.concatenate([qrot(conj, obj[:, :3] - hand[:, :3]), qmul(conj, obj[:, 3:])], axis=-1)
     g = np.where((length == 0)[:, None], recorded, grasp0)
     q_o = qmul(hand[:, 3:], g[:, 3:])
     p_o = hand[:, :3] + qrot(hand[:, 3:], g[:, :3])
-
-    def heading(q):
-        x = qrot(q, np.broadcast_to([1.0, 0.0, 0.0], q[:, :3].shape))
-        return np.arctan2(x[:, 1], x[:, 0])
-
     w = cmd[:, 5]
     v_o = rotz(np.c_[cmd[:, 0], cmd[:, 1], np.zeros(W)], heading(q_o))
     r = base[:, :3] - p_o
@@ -703,6 +704,46 @@ def test_object_frame_base_turns_the_held_objects_twist_into_the_bases(device):
     sign = np.sign(np.sum(got[:, 3:] * g[:, 3:], axis=-1, keepdims=True))
     np.testing.assert_allclose(got[:, :3], g[:, :3], atol=1e-5)
     np.testing.assert_allclose(got[:, 3:] * sign, g[:, 3:], atol=1e-5)
+
+
+def test_object_frame_bases_move_two_robots_bases_with_one_rigid_motion_of_the_object(device):
+    """base_frame='object' with two robots: each robot's (vx, vy, wz) is the object's twist in the frame
+    its own hand carries; the world moves the mean of the two in the world, about the mean of the two
+    estimates of the object's root, and both bases follow that one rigid motion (float64 reference on
+    fresh random poses, different commands per robot). So the bases' world velocities differ exactly
+    by the rotation, v_b1 - v_b0 = w x (p_b1 - p_b0), whatever the two commands, and vz, wx, wy pass
+    through per robot."""
+    rng = np.random.default_rng()
+    W, B, R, obj_b = 5, 6, 2, 5
+    base_b, hand_b = np.array([0, 2], dtype=np.int32), np.array([1, 4], dtype=np.int32)
+    body_q = random_transforms(rng, W * B).reshape(W, B, 7)
+    length = np.array([0, 3, 0, 7, 1], dtype=np.int32)
+    grasp0 = random_transforms(rng, W * R, spread=0.5).reshape(W, R, 7)
+    cmd = rng.normal(size=(W, R, 6))
+    grasp, command = A(grasp0, wp.transform, device), A(cmd, wp.spatial_vector, device)
+    wp.launch(object_frame_bases, dim=W, device=device,
+              inputs=[A(body_q.reshape(W * B, 7), wp.transform, device), B, A(base_b, wp.int32, device),
+                      A(hand_b, wp.int32, device), obj_b, A(length, wp.int32, device)], outputs=[grasp, command])
+    want, g = object_frame_bases_reference(body_q, length, grasp0, cmd, base_b, hand_b, obj_b)
+    out = command.numpy()
+    np.testing.assert_allclose(out, want, atol=2e-5)
+    got = grasp.numpy()
+    sign = np.sign(np.sum(got[..., 3:] * g[..., 3:], axis=-1, keepdims=True))
+    np.testing.assert_allclose(got[..., :3], g[..., :3], atol=1e-5)
+    np.testing.assert_allclose(got[..., 3:] * sign, g[..., 3:], atol=1e-5)
+    # one rigid motion: one yaw rate, and the bases' world velocities differ by w x (p_b1 - p_b0)
+    np.testing.assert_allclose(out[:, 0, 5], out[:, 1, 5], atol=1e-7)
+    base = body_q[:, base_b]
+    v_world = rotz(np.concatenate([out[..., :2], np.zeros((W, R, 1))], -1), heading(base[..., 3:]))
+    d = base[:, 1, :3] - base[:, 0, :3]
+    w = out[:, 0, 5]
+    np.testing.assert_allclose(v_world[:, 1, :2] - v_world[:, 0, :2], np.c_[-w * d[:, 1], w * d[:, 0]], atol=2e-5)
+    np.testing.assert_allclose(out[..., 2:5], cmd[..., 2:5], atol=1e-6)
+    # the mean of both commands, not either robot's alone: each robot alone would have moved differently
+    for r in range(R):
+        alone, _ = object_frame_bases_reference(body_q, length, grasp0[:, [r]], cmd[:, [r]], base_b[[r]], hand_b[[r]],
+                                                obj_b)
+        assert np.abs(out[:, r] - alone[:, 0]).max() > 0.1
 
 
 @pytest.mark.parametrize("mode", ["sd", "fd", "sd-welded"])
