@@ -152,7 +152,8 @@ class ScriptedAgent:
     def base_twist(self, robot: int = 0, frame: str | None = None):
         """The desired base twist (vx, vy, wz) of robot slot ``robot`` in its robot-plane frame,
         [num_envs, 3] torch; in ``frame`` 'object' (default: the env's ``ActionConfig.base_frame``) the
-        object's desired twist in its plane frame instead, which the env turns into the base's."""
+        object's desired twist in its plane frame instead, which the env turns into the base's: the
+        same for every robot slot (with two robots the env moves both bases with that one twist)."""
         import torch
         import warp as wp
 
@@ -194,7 +195,7 @@ class ScriptedAgent:
         a.zero_()
         A = getattr(self.env, "robot_actions", self.env.num_actions)
         for k in range(getattr(self.env, "robot_count", 1)):  # two robots: each moves as if rigidly holding
-            twist = self.base_twist(k)
+            twist = self.base_twist(k)  # base_frame='object': the object's twist, the same for every robot
             a[:, k * A + 0] = twist[:, 0] / self._scale[0]
             a[:, k * A + 1] = twist[:, 1] / self._scale[1]
             a[:, k * A + 5] = twist[:, 2] / self._scale[5]

@@ -247,7 +247,10 @@ class ActionConfig:
     open hand sits 3 cm off the grasp then), carried along with the hand, so the policy still needs no
     object state. Copying the observed target velocity into these columns is then the `feedforward` agent. A
     deliberate departure from the paper's action, for the lever measured in docs/results.md ("What the
-    observation allows"); vz, wx, wy stay the root's. One robot per world."""
+    observation allows"); vz, wx, wy stay the root's. Two robots per world (chain per_robot): each
+    robot's columns are read so, and the world moves the mean of the robots' object twists, every base
+    following that one rigid motion of the object through its own lever arm, so the two bases no longer
+    pull the held table between them (docs/two-arm.md). SD only."""
     fd_scale: tuple[float, ...] = (0.25,) * 12 + (0.3,) * 6 + (0.0325,)
     """FD: one target offset per motor [rad] (Spot: 12 leg, 6 arm, 1 gripper; the gripper's as in sd_scale)."""
 

@@ -134,10 +134,9 @@ class MoveEnv:
 
         cfg = self.config
         self._object_frame = cfg.action.base_frame == "object"
-        if self._object_frame and (cfg.mode != "sd" or self.robot_count != 1):
-            raise ValueError("ActionConfig.base_frame='object' turns SD's base columns into the held object's twist "
-                             f"for one robot; this env is in {cfg.mode!r} mode with {self.robot_count} robot(s) per "
-                             "world: use base_frame='robot'")
+        if self._object_frame and cfg.mode != "sd":  # before the build: a bad combination fails at once
+            raise ValueError("ActionConfig.base_frame='object' turns SD's base columns into the held object's twist; "
+                             f"this env is in {cfg.mode!r} mode (no base columns): use base_frame='robot'")
         self.worlds = build_worlds(self.num_envs, WorldSpec(
             object=self.object_spec, robot=self.robot_spec, kinematic_base=(cfg.mode == "sd"),
             legs_touch_ground=cfg.legs_touch_ground, weld_legs=cfg.welds_legs, robot_count=self.robot_count),

@@ -13,9 +13,9 @@ import zipfile
 import numpy as np
 import pytest
 import torch
-from reference import chain_error, object_error, qrot, rotz
+from reference import chain_error, heading, object_error, object_frame_bases_reference, qrot, rotz
 
-from robotmover.config import EnvConfig
+from robotmover.config import ActionConfig, EnvConfig
 from robotmover.demos import NAMED_SETS, aggregate_chains, build_reference_bank, generate_demos, load_demos, save_demos
 from robotmover.demos.processing import TWO_ARM_STYLES
 from robotmover.demos.storage import load_reference_bank
@@ -294,6 +294,96 @@ def test_scripted_agent_drives_each_robot_in_its_own_block(two_env):
     assert not np.allclose(a[:, :A], a[:, A:]), "the two robots' lever arms differ"
     with pytest.raises(ValueError, match="teleop_root agent drives one robot"):
         make_agent("teleop_root", two_env)
+
+
+# ------------------------------------------------------------ two robots, base_frame='object'
+@pytest.fixture(scope="module")
+def two_env_object():
+    return MoveEnv(EnvConfig(object="coffee_table", demos="two-arm-symmetric", chain="per_robot", num_envs=W,
+                             device="cpu", action=ActionConfig(base_frame="object")))
+
+
+def _object_frame_inputs(env):
+    """What the env's object-frame kernel reads before a step: body poses [W, B, 7], episode lengths,
+    the hands' records of the object [W, R, 7]."""
+    bq = env.state0.body_q.numpy().reshape(W, env.index.body_count, 7).astype(np.float64)
+    return bq, env.episode.ep.length.numpy().copy(), env.object_frame.grasp.numpy().astype(np.float64)
+
+
+def test_object_frame_two_robots_with_one_object_twist_move_as_each_robot_alone(two_env_object):
+    """SD, base_frame='object', two robots: no longer refused. With the same object twist (vx, vy, wz) in
+    both robots' columns (their vz, wx, wy differ), each base gets what the one-robot object frame gives
+    it from its own grasp: exactly at the episode's first step, where both hands record the same object
+    pose, and within 0.02 m/s a few steps on, where the two records drift apart by the grasps'
+    compliance (~4e-3 m/s measured by the 4th step). Every step is the two-robot kernel's mean
+    (float64 reference), both bases move with one rigid motion, and so the distance between them holds."""
+    env = two_env_object
+    assert env.robot_count == 2 and env.object_frame.robot_count == 2
+    env.reset()
+    rng = np.random.default_rng()
+    A, R = env.robot_actions, env.robot_count
+    roots = np.array([r.root_body for r in env.robots])
+    hands = np.array([r.gripper_body for r in env.robots])
+    ob = env.index.object.body
+    a = np.zeros((W, env.num_actions))
+    planar = rng.uniform(-0.4, 0.4, size=(W, 3))
+    for k in range(R):
+        a[:, k * A + np.array([0, 1, 5])] = planar
+        a[:, k * A + np.array([2, 3, 4])] = rng.uniform(-0.2, 0.2, size=(W, 3))  # per robot, passed through
+    gap0 = None
+    for step in range(4):
+        bq, length, grasp = _object_frame_inputs(env)
+        if gap0 is None:
+            gap0 = np.linalg.norm(bq[:, roots[1], :2] - bq[:, roots[0], :2], axis=-1)
+        _, _, done, _ = env.step(torch.as_tensor(a, dtype=torch.float32))
+        assert not done.any()
+        assert np.all(length == step)
+        out = env.object_frame.base_command.numpy().astype(np.float64)
+        np.testing.assert_array_equal(out[:, 1], env.acts[1].base_command.numpy())  # robot 1's Actions read column 1
+        cmd = np.stack([env.acts[k].processed.numpy()[:, :6] for k in range(R)], axis=1).astype(np.float64)
+        want, _ = object_frame_bases_reference(bq, length, grasp, cmd, roots, hands, ob)
+        np.testing.assert_allclose(out, want, atol=1e-5)
+        for k in range(R):
+            alone, _ = object_frame_bases_reference(bq, length, grasp[:, [k]], cmd[:, [k]], roots[[k]], hands[[k]], ob)
+            np.testing.assert_allclose(out[:, k], alone[:, 0], atol=1e-5 if step == 0 else 0.02)
+        v = rotz(np.concatenate([out[..., :2], np.zeros((W, R, 1))], -1), heading(bq[:, roots, 3:]))
+        d, w = bq[:, roots[1], :3] - bq[:, roots[0], :3], out[:, 0, 5]
+        np.testing.assert_allclose(v[:, 1, :2] - v[:, 0, :2], np.c_[-w * d[:, 1], w * d[:, 0]], atol=1e-5)
+    gap = np.linalg.norm(env.state0.body_q.numpy().reshape(W, -1, 7)[:, roots[1], :2]
+                         - env.state0.body_q.numpy().reshape(W, -1, 7)[:, roots[0], :2], axis=-1)
+    # rigid: 1e-4 m measured after 4 steps (the passed-through tilts); the robot frame moves them ~1 cm a step
+    assert np.abs(gap - gap0).max() < 1e-3, gap - gap0
+    assert np.all(env.snapshot()["robots_gripper_contact"] == 1)
+
+
+def test_scripted_agent_in_the_object_frame_sends_the_objects_twist_to_both_robots(two_env_object):
+    """With base_frame='object' the scripted tracker writes the object's desired twist into both robots'
+    columns, and the env turns it into each base's lever-arm twist: at the episode's first step the
+    bases' commands are the robot-frame tracker's twists (each from its own lever arm)."""
+    from robotmover.agents import make_agent
+
+    env = two_env_object
+    env.reset()
+    agent = make_agent("scripted", env)
+    a = agent(env.get_observations()).clone()
+    A, scale = env.robot_actions, np.array(env.config.action.sd_scale)
+    np.testing.assert_array_equal(a[:, :A].numpy(), a[:, A:].numpy())
+    np.testing.assert_allclose(a[:, [0, 1, 5]].numpy() * scale[[0, 1, 5]], agent.base_twist(0, frame="object").numpy(),
+                               rtol=1e-5, atol=1e-6)
+    assert np.abs(a.numpy()).max() < 1.0  # inside the clip, so the env's command is the agent's
+    robot_frame = [agent.base_twist(k, frame="robot").numpy() for k in range(2)]
+    assert not np.allclose(robot_frame[0], robot_frame[1], atol=1e-3), "the two lever arms differ"
+    env.step(a)
+    out = env.object_frame.base_command.numpy()
+    for k in range(2):
+        np.testing.assert_allclose(out[:, k][:, [0, 1, 5]], robot_frame[k], atol=1e-4)
+
+
+def test_object_frame_is_still_refused_in_fd_with_two_robots():
+    """FD has no base columns: base_frame='object' is refused by name, before the worlds are built."""
+    with pytest.raises(ValueError, match="base_frame='object'.*'fd' mode"):
+        MoveEnv(EnvConfig(object="coffee_table", demos="two-arm-symmetric", chain="per_robot", num_envs=W,
+                          device="cpu", mode="fd", action=ActionConfig(base_frame="object")))
 
 
 def test_two_robot_rollout_chains_name_both_robots_and_both_arms(two_env):
