@@ -4,6 +4,8 @@
     python tools/noise_probe.py --std 0.3 --worlds 16 --steps 200 --device cpu
     python tools/noise_probe.py --std 0.5 --dims 6,7,8,9,10,11          # noise on the arm only
     python tools/noise_probe.py --std 0.6 --set action.sd_scale=1,0.8,0.1,0.2,0.2,1,0.3,0.3,0.3,0.3,0.3,0.3,0.3
+    python tools/noise_probe.py --std 0.3 0.15 --set object=coffee_table --set demos=two-arm-symmetric \
+        --set chain=per_robot --set action.base_frame=object                  # two robots, one object twist
 
 Prints how the episodes ended (per termination reason), their mean length and the mean reward per
 step: what PPO's first iterations see at a given initial action noise (``ppo.init_noise_std``).
@@ -41,8 +43,8 @@ def probe(std: float, *, worlds: int = 16, steps: int = 200, device: str = "cpu"
             lengths += env.episode.stats.length.numpy()[d].tolist()
     after = env.diagnostics()
     ended = {k: after["terminations"][k] - before["terminations"][k] for k in after["terminations"]}
-    return {"std": std, "dims": list(dims) if dims else "all", "episodes": after["episodes"] - before["episodes"],
-            "ended_by": ended, "mean_length_s": float(np.mean(lengths)) * env.dt if lengths else float("nan"),
+    return {"std": std, "dims": list(dims) if dims else "all", "sets": list(sets),
+            "episodes": after["episodes"] - before["episodes"], "ended_by": ended, "mean_length_s": float(np.mean(lengths)) * env.dt if lengths else float("nan"),
             "reward_per_step": float(np.mean(rewards))}
 
 
