@@ -315,8 +315,9 @@ def test_object_frame_two_robots_with_one_object_twist_move_as_each_robot_alone(
     both robots' columns (their vz, wx, wy differ), each base gets what the one-robot object frame gives
     it from its own grasp: exactly at the episode's first step, where both hands record the same object
     pose, and within 0.02 m/s a few steps on, where the two records drift apart by the grasps'
-    compliance (~4e-3 m/s measured by the 4th step). Every step is the two-robot kernel's mean
-    (float64 reference), both bases move with one rigid motion, and so the distance between them holds."""
+    compliance (a few mm/s measured within 5 steps at up to 0.6 m/s). Every step is the two-robot
+    kernel's mean (float64 reference), both bases move with one rigid motion, and so the distance
+    between them holds."""
     env = two_env_object
     assert env.robot_count == 2 and env.object_frame.robot_count == 2
     env.reset()
