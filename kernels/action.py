@@ -263,7 +263,6 @@ class Actions:
         wp.copy(self.prev_actions, self.actions)
 
 
-
 class ObjectFrameBases:
     """SD, ``ActionConfig.base_frame='object'``: the world's robots' base commands in one
     [world_count, robot_count] buffer (robot r's :class:`Actions` writes column r) and each hand's

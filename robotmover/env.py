@@ -133,8 +133,7 @@ class MoveEnv:
         from robotmover.scenes.builder import WorldSpec, build_worlds
 
         cfg = self.config
-        self._object_frame = cfg.action.base_frame == "object"
-        if self._object_frame and cfg.mode != "sd":  # before the build: a bad combination fails at once
+        if cfg.action.base_frame == "object" and cfg.mode != "sd":  # before the build: fail at once
             raise ValueError("ActionConfig.base_frame='object' turns SD's base columns into the held object's twist; "
                              f"this env is in {cfg.mode!r} mode (no base columns): use base_frame='robot'")
         self.worlds = build_worlds(self.num_envs, WorldSpec(
@@ -171,7 +170,7 @@ class MoveEnv:
         # base_frame='object': every robot's base command in one [world, robot] buffer, the object's
         # twist turned into each base's there (with two robots, one rigid motion of the object)
         self.object_frame = None
-        if self._object_frame:
+        if cfg.action.base_frame == "object":
             from robotmover.kernels.action import ObjectFrameBases
 
             self.object_frame = ObjectFrameBases(W, base_body=[r.root_body for r in self.robots],

@@ -684,17 +684,9 @@ def test_object_frame_base_turns_the_held_objects_twist_into_the_bases(device):
               inputs=[bq, B, A([base_b], wp.int32, device), A([hand_b], wp.int32, device), obj_b,
                       A(length, wp.int32, device)], outputs=[grasp, command])
     grasp, command = grasp.reshape((W,)), command.reshape((W,))
-    hand, obj, base = body_q[:, hand_b], body_q[:, obj_b], body_q[:, base_b]
-    conj = hand[:, 3:] * np.array([-1.0, -1.0, -1.0, 1.0])
-    recorded = np.concatenate([qrot(conj, obj[:, :3] - hand[:, :3]), qmul(conj, obj[:, 3:])], axis=-1)
-    g = np.where((length == 0)[:, None], recorded, grasp0)
-    q_o = qmul(hand[:, 3:], g[:, 3:])
-    p_o = hand[:, :3] + qrot(hand[:, 3:], g[:, :3])
-    w = cmd[:, 5]
-    v_o = rotz(np.c_[cmd[:, 0], cmd[:, 1], np.zeros(W)], heading(q_o))
-    r = base[:, :3] - p_o
-    v_b = np.c_[v_o[:, 0] - w * r[:, 1], v_o[:, 1] + w * r[:, 0], np.zeros(W)]
-    local = rotz(v_b, -heading(base[:, 3:]))
+    want, g = object_frame_bases_reference(body_q, length, grasp0[:, None], cmd[:, None], np.array([base_b]),
+                                           np.array([hand_b]), obj_b)
+    local, g = want[:, 0], g[:, 0]
     out = command.numpy()
     np.testing.assert_allclose(out[:, :2], local[:, :2], atol=1e-5)
     np.testing.assert_allclose(out[:, 2:], cmd[:, 2:], atol=1e-6)
