@@ -44,7 +44,8 @@ def probe(std: float, *, worlds: int = 16, steps: int = 200, device: str = "cpu"
     after = env.diagnostics()
     ended = {k: after["terminations"][k] - before["terminations"][k] for k in after["terminations"]}
     return {"std": std, "dims": list(dims) if dims else "all", "sets": list(sets),
-            "episodes": after["episodes"] - before["episodes"], "ended_by": ended, "mean_length_s": float(np.mean(lengths)) * env.dt if lengths else float("nan"),
+            "episodes": after["episodes"] - before["episodes"], "ended_by": ended,
+            "mean_length_s": float(np.mean(lengths)) * env.dt if lengths else float("nan"),
             "reward_per_step": float(np.mean(rewards))}
 
 
