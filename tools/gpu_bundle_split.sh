@@ -16,9 +16,10 @@
 set -euo pipefail
 dir=${1:-.gpu-bundle}; size=${2:-45M}
 root=$(git -C "$(dirname "$0")" rev-parse --show-toplevel 2>/dev/null || true)
-tree_bytes() {  # the tracked tree, which travels with every call
-  git -C "$root" ls-files -z | (cd "$root" && xargs -0 stat -c %s 2>/dev/null) | awk '{s+=$1} END {print s+0}'
-}
+tree=0  # bytes of the tracked tree, which travels with every call
+if [[ -n $root ]]; then
+  tree=$(git -C "$root" ls-files -z | (cd "$root" && xargs -0 stat -c %s 2>/dev/null) | awk '{s+=$1} END {print s+0}')
+fi
 cd "$dir"
 tmp=$(mktemp -d .split.XXXX)
 src=(p1/part.* p2/part.*)
@@ -33,10 +34,10 @@ if [[ ${TRIM:-0} == 1 ]]; then
 fi
 if [[ $size == auto ]]; then  # the fewest calls: equal parts, each beside the tree and a 5 MiB kernel cache under 64 MiB
   [[ -n $root ]] || { echo "size auto needs the repository (run the script from its checkout)" >&2; exit 2; }
-  total=$(cat "${src[@]}" | wc -c); room=$(( 64 * 1048576 - $(tree_bytes) - 5 * 1048576 ))
+  total=$(cat "${src[@]}" | wc -c); room=$(( 64 * 1048576 - tree - 5 * 1048576 ))
   (( room > 1048576 )) || { echo "the tracked tree leaves no room for a bundle part in a 64 MiB call" >&2; exit 1; }
   n=$(( (total + room - 1) / room )); size=$(( (total + n - 1) / n ))
-  echo "auto: $n parts of $(( size / 1048576 )) MiB beside a $(( $(tree_bytes) / 1048576 )) MiB tree"
+  echo "auto: $n parts of $(( size / 1048576 )) MiB beside a $(( tree / 1048576 )) MiB tree"
 fi
 cat "${src[@]}" | split -b "$size" -d -a 2 - "$tmp/part."
 rm -f "$tmp/trimmed.tar.xz"
@@ -50,7 +51,6 @@ else
 fi
 du -sh b* | tr '\t' ' '
 if [[ -n $root ]]; then  # a part travels beside the tracked tree: together at most 64 MiB per call
-  tree=$(tree_bytes)
   for f in b*/part.*; do
     (( $(stat -c %s "$f") + tree > 64 * 1048576 )) && echo "warning: $f and the tracked tree ($(( tree / 1048576 )) MiB) pass a call's 64 MiB: split smaller" >&2
   done
