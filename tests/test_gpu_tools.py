@@ -72,3 +72,21 @@ def test_bundle_split_warns_when_a_part_and_the_tree_pass_a_calls_64_mib(tmp_pat
     res = subprocess.run(["bash", str(ROOT / "tools/gpu_bundle_split.sh"), str(tmp_path), str(room)],
                          capture_output=True, text=True, env={**os.environ, "LC_ALL": "C"})
     assert res.returncode == 0 and "warning:" not in res.stderr, res.stderr
+
+
+def test_bundle_split_auto_cuts_the_fewest_equal_parts_that_fit_beside_the_tree(tmp_path):
+    files = subprocess.run(["git", "-C", str(ROOT), "ls-files", "-z"], capture_output=True, check=True).stdout
+    tree = sum((ROOT / f).stat().st_size for f in files.decode().split("\0") if f and (ROOT / f).exists())
+    room = 64 * 1048576 - tree - 5 * 1048576  # a part, the tree and a 5 MiB kernel cache in one call
+    rng = np.random.default_rng()
+    halves = [rng.integers(0, 256, room // 2, dtype=np.uint8).tobytes(), bytes(room // 2 + 1001)]  # one part too many
+    for sub, name, data in (("p1", "part.00", halves[0]), ("p2", "part.01", halves[1])):
+        (tmp_path / sub).mkdir()
+        (tmp_path / sub / name).write_bytes(data)
+    res = subprocess.run(["bash", str(ROOT / "tools/gpu_bundle_split.sh"), str(tmp_path), "auto"],
+                         capture_output=True, text=True, env={**os.environ, "LC_ALL": "C"})
+    assert res.returncode == 0 and "warning:" not in res.stderr, res.stderr
+    parts = sorted(tmp_path.glob("b*/part.*"))
+    sizes = [p.stat().st_size for p in parts]
+    assert len(parts) == 2 and max(sizes) <= room and max(sizes) - min(sizes) <= 1
+    assert b"".join(p.read_bytes() for p in parts) == halves[0] + halves[1]
