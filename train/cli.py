@@ -154,6 +154,11 @@ def register(subparsers) -> None:
     c.add_argument("--curves", default=None, metavar="IMAGE",
                    help="also draw each run's quick-evaluation score against environment steps and wall time (its "
                         "progress.csv) into this image: the time-to-score curves")
+    c.add_argument("--paired", action="append", default=[], metavar="RUN",
+                   help="a reference run (repeat it for several, e.g. two training seeds: their per-clip mean): "
+                        "also print each other run's score minus the reference's, paired over the clips both "
+                        "scored (mean, standard error over clips, clips higher / lower); every run must have "
+                        "scored the same (clip, seed) episodes")
     c.set_defaults(func=_compare)
 
     x = subparsers.add_parser("export", help="export a policy: TorchScript, ONNX (with metadata) and policy.json "
@@ -425,7 +430,7 @@ def _compare(args) -> int:
                           f"got {args.eval!r}")
     names = (args.eval, "summary.json") if args.eval == "eval.json" else (args.eval,)  # a named file: no fallback
     groups: dict = {}
-    rows = []
+    rows, summaries = [], {}
     for r in args.runs:
         d = pathlib.Path(r)
         src = next((d / n for n in names if (d / n).is_file()), None)
@@ -439,9 +444,11 @@ def _compare(args) -> int:
         missing = [k for k in _SUMMARY_KEYS if not isinstance(s, dict) or k not in s]
         if missing:
             raise ValueError(f"{src} is not an evaluation summary: it lacks {', '.join(missing)}")
+        summaries[str(d)] = s
         rows.append((s["object"], s["mode"], s["method"], s["tracking_score_mean"], s["tracking_score_std"], src.name,
                      f"{s.get('clips', '?')}x{s.get('seeds', '?')}", d.name, s.get("iteration", "?")))
     sources = {row[5] for row in rows}
+    paired = _paired(args, summaries) if args.paired else None  # refused before any image is drawn
     if len(sources) > 1 and not args.allow_mixed:
         only = [row[7] for row in rows if row[5] == "summary.json"]
         raise ConfigError("these runs were scored differently: eval.json (`robotmover eval`) for some, only the "
@@ -461,8 +468,39 @@ def _compare(args) -> int:
         print(f"{o:<12} {m:<4} {METHOD_LABEL.get(meth, meth):<11} {mean:6.3f} {std:6.3f}  {src:<12} {size:<13} "
               f"{it:>9}  {name}")
     print(f"scores from {' and '.join(sorted(sources))}" + (" (mixed: --allow-mixed)" if len(sources) > 1 else ""))
+    if paired is not None:
+        print(f"paired over {paired['clips']} clips x {paired['seeds']} seeds: run minus the reference "
+              f"({' + '.join(pathlib.Path(n).name for n in paired['reference'])}: {paired['reference_mean']:.3f})")
+        for r in paired["runs"]:
+            print(f"  {pathlib.Path(r['run']).name:<36} {r['mean']:6.3f}  {r['diff_mean']:+.3f} +- {r['diff_stderr']:.3f}"
+                  f"  (higher on {r['higher']}, lower on {r['lower']} of {paired['clips']} clips)")
     print(f"wrote {path}" + (f" and {curves}" if args.curves else ""))
     return 0
+
+
+def _paired(args, summaries: dict) -> dict:
+    """``compare --paired``: the reference runs' evaluation files (``--eval``, no summary.json fallback) and
+    every positional run not among them, paired over clips (:func:`train.paired.paired_differences`)."""
+    from .paired import paired_differences
+
+    ref_dirs = [str(pathlib.Path(r)) for r in args.paired]
+    reference = []
+    for d in ref_dirs:
+        src = pathlib.Path(d) / args.eval
+        if d in summaries and src.is_file():
+            reference.append((d, summaries[d]))
+            continue
+        if not src.is_file():
+            raise FileNotFoundError(f"--paired {d}: it has no {args.eval}; run `robotmover eval --checkpoint {d}` "
+                                    "on the same clips as the runs it is compared with")
+        try:
+            reference.append((d, json.loads(src.read_text())))
+        except json.JSONDecodeError as e:
+            raise ValueError(f"{src} is not valid JSON: {e}") from None
+    others = [(d, s) for d, s in summaries.items() if d not in ref_dirs]
+    if not others:
+        raise ConfigError("--paired: every run given is a reference; name at least one other run to compare")
+    return paired_differences(reference, others)
 
 
 def _progress_of(runs) -> tuple[dict[str, list[dict]], set]:

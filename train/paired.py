@@ -1,0 +1,74 @@
+"""Paired comparison of evaluations on the same episodes (``robotmover compare --paired REF``).
+
+Two policies scored on the same (clip, noise seed) episodes differ far less per clip than their
+scores spread over clips: the clips' difficulty is shared. So the difference of two methods is read
+per clip, not from the two means and their standard deviations. For each clip the runs' episode
+scores are averaged over the noise seeds; the reference is the mean of one or more runs (e.g. two
+training seeds) per clip; each other run's difference is ``run - reference`` per clip, reported as
+its mean, the standard error of that mean over clips (sample std / sqrt(clips)), and how many clips
+the run scored higher and lower on. Pure numpy on the ``episodes_detail`` of ``eval*.json``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["clip_means", "paired_differences"]
+
+
+def _episodes(name: str, summary: dict) -> dict[tuple[str, int], float]:
+    detail = summary.get("episodes_detail") if isinstance(summary, dict) else None
+    if not detail:
+        raise ValueError(f"{name} has no per-episode scores (episodes_detail): a paired comparison needs the "
+                         "eval.json that `robotmover eval` writes, not a training-end summary")
+    out: dict[tuple[str, int], float] = {}
+    for e in detail:
+        try:
+            key, score = (str(e["clip"]), int(e["seed"])), float(e["score"])
+        except (KeyError, TypeError, ValueError):
+            raise ValueError(f"{name}: an entry of episodes_detail lacks its clip, seed or score: {e!r}") from None
+        if key in out:
+            raise ValueError(f"{name} scores clip {key[0]} with seed {key[1]} twice")
+        out[key] = score
+    return out
+
+
+def clip_means(name: str, summary: dict) -> dict[str, float]:
+    """Each clip's episode score averaged over the noise seeds it was scored with."""
+    per: dict[str, list[float]] = {}
+    for (clip, _), score in sorted(_episodes(name, summary).items()):
+        per.setdefault(clip, []).append(score)
+    return {c: float(np.mean(v)) for c, v in per.items()}
+
+
+def paired_differences(reference: list[tuple[str, dict]], runs: list[tuple[str, dict]]) -> dict:
+    """``run - reference`` per clip for each of ``runs`` (name, summary), against the per-clip mean of the
+    ``reference`` runs. Every run must have scored exactly the same (clip, seed) episodes as the first
+    reference run (a ValueError names the first that did not)."""
+    if not reference:
+        raise ValueError("a paired comparison needs at least one reference run")
+    base_name, base = reference[0]
+    keys = set(_episodes(base_name, base))
+    for name, s in [*reference[1:], *runs]:
+        other = set(_episodes(name, s))
+        if other != keys:
+            only_a, only_b = sorted(keys - other), sorted(other - keys)
+            what = (f"{len(only_a)} of {base_name}'s episodes are not in it (first: clip {only_a[0][0]}, seed "
+                    f"{only_a[0][1]})" if only_a else f"it has {len(only_b)} episodes {base_name} has not (first: "
+                    f"clip {only_b[0][0]}, seed {only_b[0][1]})")
+            raise ValueError(f"{name} was not scored on the same (clip, seed) episodes as {base_name}: {what}; "
+                             "score both with the same --demos, --split, --clips and --seeds")
+    clips = sorted(clip_means(base_name, base))
+    ref = np.mean([[clip_means(n, s)[c] for c in clips] for n, s in reference], axis=0)
+    out = {"reference": [n for n, _ in reference], "clips": len(clips),
+           "seeds": len(keys) // max(len(clips), 1), "reference_mean": float(ref.mean()), "runs": []}
+    for name, s in runs:
+        cm = clip_means(name, s)
+        d = np.asarray([cm[c] for c in clips], dtype=np.float64) - ref
+        se = float(d.std(ddof=1) / math.sqrt(len(d))) if len(d) > 1 else float("nan")
+        out["runs"].append({"run": name, "mean": float(np.mean([cm[c] for c in clips])),
+                            "diff_mean": float(d.mean()), "diff_stderr": se,
+                            "higher": int((d > 0).sum()), "lower": int((d < 0).sum())})
+    return out
