@@ -363,5 +363,9 @@ def test_gap_probe_scores_the_policy_against_the_feed_forward_tracker_on_the_sam
     assert "base_commands" not in r["rows"]["feedforward"]
     for row in r["rows"].values():
         assert 0.0 <= row["tracking_score_mean"] <= 1.0
+        # each method's reward rebuilt from the terms; the trained method's is what the env paid
+        assert set(row["reward"]) == {"robotmover", "rl", "rl_ee", "rl_ik", "rl_ig"}
+        assert abs(row["reward"][r["method"]] - row["env_reward"]) < 1e-5 * max(1.0, abs(row["env_reward"]))
+        assert row["terms"]["track"] > 0.0 and row["reward"]["rl"] != row["reward"]["robotmover"]
     with pytest.raises(ValueError, match="unknown rollout"):
         gap.probe(ckpt, rows=("policy", "arm"))

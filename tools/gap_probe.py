@@ -16,6 +16,12 @@ each world's first episode, a fresh env per rollout as `robotmover eval` makes):
 - ``policy_arm_ff_base``: the policy's arm and gripper, the feed-forward agent's base;
 - ``policy_base_arm_held``: the policy's base and gripper, the arm held at the grasp (zero arm action).
 
+Per rollout it also reports every method's per-step reward on its live steps, rebuilt from the same
+steps' terms with each method's weights (``RewardConfig.term_weights``), and the task terms (``track``,
+``imitation``, ``ee``, ...): whether the reward the policy was trained on pays the feed-forward tracker,
+or the policy's arm under the feed-forward base, more than the policy itself (then PPO is short of its
+own optimum) or less (then the reward and the tracking score disagree).
+
 On the policy's own live steps it also compares its base command with the feed-forward agent's on the
 same state, per column (forward vx, sideways vy [m/s], yaw rate wz [rad/s], after the env's clip and
 scale): mean |command| of each, the least-squares slope of the policy's on the agent's (1: the same
@@ -46,10 +52,14 @@ def _column_stats(p, s) -> dict:
 
 def probe(checkpoint, *, demos: str | None = None, split: str = "eval", clips: int = 10, seeds: int = 2,
           device: str = "cpu", seed: int = 1000, rows=ROWS) -> dict:
+    import dataclasses
+
     import numpy as np
     import torch
 
     from robotmover.agents import make_agent
+    from robotmover.config import METHODS
+    from robotmover.kernels.reward import TERMS
     from robotmover.env import MoveEnv
     from robotmover.train.checkpoint import env_config_of, load_checkpoint, policy_for
     from robotmover.train.evaluate import eval_clips, run_episodes, summarize
@@ -67,7 +77,8 @@ def probe(checkpoint, *, demos: str | None = None, split: str = "eval", clips: i
     if cfg.mode != "sd":
         raise ValueError(f"gap_probe compares SD base commands; this policy was trained in {cfg.mode!r}")
     out = {"checkpoint": str(checkpoint), "object": cfg.object, "method": cfg.method, "demos": cfg.demos,
-           "split": split, "clips": clips, "seeds": seeds, "rows": {}}
+           "split": split, "clips": clips, "seeds": seeds, "base_frame": cfg.action.base_frame, "rows": {}}
+    weights = {m: dataclasses.replace(cfg.reward, method=m).term_weights() for m in METHODS}
     base_cols = [c for _, c in BASE_COLUMNS]
     for row in rows:
         env = MoveEnv(cfg)
@@ -98,12 +109,23 @@ def probe(checkpoint, *, demos: str | None = None, split: str = "eval", clips: i
             act = ff if row == "feedforward" else mixed
 
             clip = np.tile(eval_clips(env.bank, clips, split=split), seeds)
-            lives = []
-            stats = run_episodes(env, act, clip, on_step=lambda a, d, live: lives.append(live))
+            lives, terms, paid = [], [], []
+
+            def on_step(a, d, live):
+                lives.append(live)
+                t = env.rewards.terms.numpy().astype(np.float64)
+                terms.append(np.where(np.asarray(live)[:, None], t, np.nan))
+                paid.append(np.where(np.asarray(live), env.rewards.reward.numpy().astype(np.float64), np.nan))
+
+            stats = run_episodes(env, act, clip, on_step=on_step)
             s = summarize(stats, env, clip, clips=clips, seeds=seeds)
             entry = {"tracking_score_mean": s["tracking_score_mean"], "tracking_score_std": s["tracking_score_std"],
                      "ended_by": {k: v for k, v in s["ended_by"].items() if v},
                      "episode_steps": int(np.sum(stats["steps"]))}
+            mean = {name: float(np.nanmean(np.asarray(terms)[..., i])) for i, name in enumerate(TERMS)}
+            entry["terms"] = mean  # per live step
+            entry["reward"] = {m: float(sum(w[n] * mean[n] for n in TERMS)) for m, w in weights.items()}
+            entry["env_reward"] = float(np.nanmean(paid))  # what the env paid the trained method: a check
             if pairs:
                 mask = np.asarray(lives[:len(pairs)])  # [T, W]
                 P = torch.stack([p for p, _ in pairs]).cpu().numpy().astype(np.float64)[mask]
@@ -138,8 +160,12 @@ def main(argv=None) -> int:
         p.error(str(e))
     print(f"{r['checkpoint']}: {r['object']} {r['method']}, {r['demos']} ({r['split']}), "
           f"{r['clips']} clips x {r['seeds']} seeds")
+    methods = list(next(iter(r["rows"].values()))["reward"]) if r["rows"] else []
+    print(f"  {'rollout':<22} {'score':>14}  per-step reward: " + " ".join(f"{m:>10}" for m in methods)
+          + "  ended")
     for name, row in r["rows"].items():
-        print(f"  {name:<22} {row['tracking_score_mean']:.3f} ± {row['tracking_score_std']:.3f}  {row['ended_by']}")
+        print(f"  {name:<22} {row['tracking_score_mean']:.3f} ± {row['tracking_score_std']:.3f}                   "
+              + " ".join(f"{row['reward'][m]:>10.4f}" for m in methods) + f"  {row['ended_by']}")
     cmds = r["rows"].get("policy", {}).get("base_commands")
     if cmds:
         print(f"  {'base':<4} {'|ff|':>6} {'|policy|':>8} {'slope':>6} {'corr':>5} {'rms diff':>8} {'bias':>7}")
