@@ -369,3 +369,42 @@ def test_gap_probe_scores_the_policy_against_the_feed_forward_tracker_on_the_sam
         assert row["terms"]["track"] > 0.0 and row["reward"]["rl"] != row["reward"]["robotmover"]
     with pytest.raises(ValueError, match="unknown rollout"):
         gap.probe(ckpt, rows=("policy", "arm"))
+
+
+def test_cart_probe_splits_the_policy_into_base_and_arm_and_its_policy_row_is_robotmover_cart(tmp_path):
+    """tools/cart_probe.py: ``arm_held`` zeroes exactly the arm columns, ``ff_base`` takes exactly the planar
+    base columns from the feed-forward agent; the ``policy`` row drives the route as `robotmover cart` does
+    (same report), the ``feedforward`` row as `robotmover cart --agent feedforward`."""
+    import torch
+    from train_helpers import write_checkpoint
+
+    from robotmover.cart import parse_route, run_route
+    from robotmover.config import EnvConfig
+    from robotmover.train.evaluate import load_policy
+
+    cp = _load("cart_probe")
+    g = torch.Generator().manual_seed(int(np.random.default_rng().integers(1 << 30)))
+    a, s = torch.randn(3, 13, generator=g), torch.randn(3, 13, generator=g)
+    arm = [6, 7, 8, 9, 10, 11]
+    held = cp.mix("arm_held", a, s, arm)
+    assert torch.equal(held[:, arm], torch.zeros(3, 6)) and torch.equal(held[:, 12], a[:, 12])
+    assert torch.equal(held[:, :6], a[:, :6])
+    ffb = cp.mix("ff_base", a, s, arm)
+    assert torch.equal(ffb[:, [0, 1, 5]], s[:, [0, 1, 5]]) and torch.equal(ffb[:, [2, 3, 4, *arm, 12]], a[:, [2, 3, 4, *arm, 12]])
+    assert torch.equal(cp.mix("policy", a, s, arm), a) and not torch.equal(held, a)
+    with pytest.raises(ValueError, match="no policy action"):
+        cp.mix("feedforward", a, s, arm)
+
+    torch.manual_seed(0)
+    ckpt = write_checkpoint(tmp_path / "policy.pt")
+    route = parse_route({"route": ["back"]})
+    r = cp.probe(ckpt, route=route, rows=("policy", "feedforward"))
+    assert list(r["rows"]) == ["policy", "feedforward"] and r["object"] == "trash_cart"
+    want = run_route(route, lambda env: load_policy(ckpt, env)[0], EnvConfig(device="cpu"), log=None)
+    assert r["rows"]["policy"] == {k: want[k] for k in cp.KEYS if k in want}
+    from robotmover.agents import make_agent
+
+    ff = run_route(route, lambda env: make_agent("feedforward", env), EnvConfig(device="cpu"), log=None)
+    assert r["rows"]["feedforward"]["actual_length_m"] == ff["actual_length_m"]
+    with pytest.raises(ValueError, match="unknown or no rollout"):
+        cp.probe(ckpt, rows=("arm",))
