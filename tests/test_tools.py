@@ -390,7 +390,8 @@ def test_cart_probe_splits_the_policy_into_base_and_arm_and_its_policy_row_is_ro
     assert torch.equal(held[:, arm], torch.zeros(3, 6)) and torch.equal(held[:, 12], a[:, 12])
     assert torch.equal(held[:, :6], a[:, :6])
     ffb = cp.mix("ff_base", a, s, arm)
-    assert torch.equal(ffb[:, [0, 1, 5]], s[:, [0, 1, 5]]) and torch.equal(ffb[:, [2, 3, 4, *arm, 12]], a[:, [2, 3, 4, *arm, 12]])
+    rest = [2, 3, 4, *arm, 12]
+    assert torch.equal(ffb[:, [0, 1, 5]], s[:, [0, 1, 5]]) and torch.equal(ffb[:, rest], a[:, rest])
     assert torch.equal(cp.mix("policy", a, s, arm), a) and not torch.equal(held, a)
     with pytest.raises(ValueError, match="no policy action"):
         cp.mix("feedforward", a, s, arm)

@@ -79,7 +79,8 @@ def probe(checkpoint, *, route=None, rows=ROWS, device: str = "cpu") -> dict:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--checkpoint", required=True, help="checkpoint file or run folder of an SD chair policy")
-    p.add_argument("--route", default=None, help="a route file (JSON, as `robotmover cart --route`); default: the paper's")
+    p.add_argument("--route", default=None,
+                   help="a route file (JSON, as `robotmover cart --route`); default: the paper's")
     p.add_argument("--rows", default=",".join(ROWS), help=f"rollouts, comma-separated, of {', '.join(ROWS)}")
     p.add_argument("--device", default="cpu")
     p.add_argument("--json", default=None, help="also write the result here")
@@ -95,7 +96,8 @@ def main(argv=None) -> int:
     except (ValueError, ConfigError) as e:
         p.error(str(e))
     print(f"{r['checkpoint']}: {r['method']} ({r['base_frame']} frame) on the {r['object']}, route {r['route']}")
-    print(f"  {'rollout':<12} {'done':>5} {'driven':>7} {'planned':>8} {'driven m':>9} {'off mean':>9} {'off max':>8}  ended")
+    print(f"  {'rollout':<12} {'done':>5} {'driven':>7} {'planned':>8} {'driven m':>9} {'off mean':>9} "
+          f"{'off max':>8}  ended")
     for name, x in r["rows"].items():
         print(f"  {name:<12} {str(x['completed']):>5} {x['seconds']:>6.1f}s {x.get('planned_length_m', 0):>8.2f} "
               f"{x.get('actual_length_m', 0):>9.2f} {x.get('cross_track_mean_m', float('nan')):>9.3f} "

@@ -59,8 +59,8 @@ def probe(checkpoint, *, demos: str | None = None, split: str = "eval", clips: i
 
     from robotmover.agents import make_agent
     from robotmover.config import METHODS
-    from robotmover.kernels.reward import TERMS
     from robotmover.env import MoveEnv
+    from robotmover.kernels.reward import TERMS
     from robotmover.train.checkpoint import env_config_of, load_checkpoint, policy_for
     from robotmover.train.evaluate import eval_clips, run_episodes, summarize
 

@@ -472,8 +472,8 @@ def _compare(args) -> int:
         print(f"paired over {paired['clips']} clips x {paired['seeds']} seeds: run minus the reference "
               f"({' + '.join(pathlib.Path(n).name for n in paired['reference'])}: {paired['reference_mean']:.3f})")
         for r in paired["runs"]:
-            print(f"  {pathlib.Path(r['run']).name:<36} {r['mean']:6.3f}  {r['diff_mean']:+.3f} +- {r['diff_stderr']:.3f}"
-                  f"  (higher on {r['higher']}, lower on {r['lower']} of {paired['clips']} clips)")
+            print(f"  {pathlib.Path(r['run']).name:<36} {r['mean']:6.3f}  {r['diff_mean']:+.3f} +- "
+                  f"{r['diff_stderr']:.3f}  (higher on {r['higher']}, lower on {r['lower']} of {paired['clips']} clips)")
     print(f"wrote {path}" + (f" and {curves}" if args.curves else ""))
     return 0
 
