@@ -90,3 +90,41 @@ def test_bundle_split_auto_cuts_the_fewest_equal_parts_that_fit_beside_the_tree(
     sizes = [p.stat().st_size for p in parts]
     assert len(parts) == 2 and max(sizes) <= room and max(sizes) - min(sizes) <= 1
     assert b"".join(p.read_bytes() for p in parts) == halves[0] + halves[1]
+
+
+def test_gpu_train_scores_packs_and_lists_only_this_calls_runs_and_returns_a_failed_runs_log(tmp_path):
+    """tools/gpu_train.sh on a warm machine: run folders of earlier calls stay out of $OUT and out of the
+    table (a call returns at most 8 files), a run that failed before it made its folder sends its log
+    back, and the table gives each run's median collection and update times. `python3 -m robotmover.cli
+    train` is replaced by a stand-in that writes a run folder (or fails), so no training runs here."""
+    import sys
+
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    fake = bin_dir / "python3"
+    fake.write_text(f"""#!/usr/bin/env bash
+if [[ $1 == -m && $2 == robotmover.cli && $3 == train ]]; then
+  shift 3; rd=""; fail=0
+  while [[ $# -gt 0 ]]; do case $1 in --run-dir) rd=$2; shift;; --fail-now) fail=1;; esac; shift; done
+  if [[ $fail == 1 ]]; then echo "error: a bad flag" >&2; exit 2; fi
+  mkdir -p "$rd/checkpoints"
+  printf 'iteration,wall_s,steps_per_s,collect_s,learn_s,tracking_score,eval_score\\n0,1,100,0.5,0.1,0.4,nan\\n1,2,120,0.7,0.3,0.6,0.45\\n2,3,120,0.6,0.2,0.5,nan\\n' > "$rd/progress.csv"
+  exit 0
+fi
+exec {sys.executable} "$@"
+""")
+    fake.chmod(0o755)
+    work, out = tmp_path / "work", tmp_path / "out"
+    (work / "runs/gpu/old-run").mkdir(parents=True)  # an earlier call's run, already sent back then
+    (work / "runs/gpu/old-run/progress.csv").write_text("iteration,collect_s,learn_s,tracking_score\n0,1,1,0.1\n")
+    env = {**os.environ, "PATH": f"{bin_dir}:{os.environ['PATH']}", "OUT": str(out), "EVAL": "0", "SEQUENTIAL": "1",
+           "RUNS": "ok-run|robotmover|--seed 1;bad-run|rl|--fail-now", "MINUTES": "0.1"}
+    r = subprocess.run(["bash", str(ROOT / "tools/gpu_train.sh")], cwd=work, env=env, capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["bad-run.train.log", "ok-run.tgz"]
+    assert "a bad flag" in (out / "bad-run.train.log").read_text()
+    assert "bad-run left no run folder" in r.stdout
+    table = r.stdout[r.stdout.index("run "):]
+    assert "ok-run latest" in table and "old-run" not in table
+    assert "quick eval last 0.450" in table and "collect 0.600 s, update 0.200 s (medians)" in table

@@ -29,9 +29,11 @@ if [[ -z ${RUNS:-} ]]; then
   done; done
 fi
 IFS=';' read -ra specs <<<"$RUNS"
+names=()  # this call's runs: only these are scored, packed and listed (a warm machine keeps earlier calls' folders)
 for spec in "${specs[@]}"; do
   [[ -z $spec ]] && continue
   IFS='|' read -r name method flags <<<"$spec"
+  names+=("$name")
   if [[ $RESUME == 1 || -z $method ]]; then
     args=(--resume "runs/gpu/$name")
   else
@@ -59,18 +61,24 @@ evaluate() {  # one run's evaluations; the runs are scored side by side (they sh
   fi
 }
 pids=()
-for d in runs/gpu/*/; do
-  name=$(basename "$d")
+dirs=()
+for name in "${names[@]}"; do
+  d=runs/gpu/$name/
+  if [[ ! -d $d ]]; then echo "gpu_train: $name left no run folder (see runs/gpu/$name.train.log)"; continue; fi
+  dirs+=("$d")
   [[ -f runs/gpu/$name.train.log ]] && mv "runs/gpu/$name.train.log" "$d/train.log"
   evaluate "$d" & pids+=($!)
 done
 for p in "${pids[@]}"; do wait "$p"; done
-for d in runs/gpu/*/; do
+for d in "${dirs[@]}"; do
   tar -czf "$OUT/$(basename "$d").tgz" --exclude='model_*.pt' "$d"
 done
-grep -h "overflow\|Overflow" runs/gpu/*/train.log | sort | uniq -c | head -5
+for name in "${names[@]}"; do  # a run that failed before its folder existed: its log comes back instead
+  [[ -f runs/gpu/$name.train.log ]] && cp "runs/gpu/$name.train.log" "$OUT/"
+done
+for d in "${dirs[@]}"; do grep -h "overflow\|Overflow" "$d/train.log"; done | sort | uniq -c | head -5
 printf '%-34s %9s %8s %8s\n' run iters score std
-for d in runs/gpu/*/; do
+for d in "${dirs[@]}"; do
   python3 - "$d" <<'PY'
 import csv, json, pathlib, sys
 d = pathlib.Path(sys.argv[1]); rows = list(csv.DictReader(open(d / "progress.csv")))
@@ -79,6 +87,8 @@ quick = [float(r["eval_score"]) for r in rows if r.get("eval_score", "nan") not 
 q = f"quick eval last {quick[-1]:.3f} max {max(quick):.3f}" if quick else "no quick eval"
 tail = [float(r["tracking_score"]) for r in rows[-10:]]  # the training episodes' score, 4096 worlds each
 q += f"  training-episode score (last {len(tail)} it.) {sum(tail) / len(tail):.3f}" if tail else ""
+med = lambda k: sorted(float(r[k]) for r in rows)[len(rows) // 2] if rows else float("nan")
+q += f"  collect {med('collect_s'):.3f} s, update {med('learn_s'):.3f} s (medians)"
 for tag, f in (("latest", d / "eval.json"), ("best", d / "best" / "eval.json")):
     e = json.loads(f.read_text()) if f.exists() else {}
     print(f"{d.name + ' ' + tag:<34} {last.get('iteration', '?'):>9} {e.get('tracking_score_mean', float('nan')):8.3f} "
