@@ -6,7 +6,7 @@ import os
 import pathlib
 import tempfile
 
-__all__ = ["atomic_write", "check_writable", "file_mode"]
+__all__ = ["atomic_write", "check_writable", "file_mode", "write_json"]
 
 
 def file_mode() -> int:
@@ -40,6 +40,14 @@ def atomic_write(path, write) -> pathlib.Path:
             pass
         raise
     return path
+
+
+def write_json(path, obj, *, indent: int = 1) -> pathlib.Path:
+    """``obj`` as JSON at ``path``, atomically (:func:`atomic_write`); the probes' and reports' writer."""
+    import json
+
+    text = json.dumps(obj, indent=indent).encode()
+    return atomic_write(path, lambda f: f.write(text))
 
 
 def check_writable(path, *, what: str = "output", suffixes: tuple[str, ...] | None = None) -> pathlib.Path:

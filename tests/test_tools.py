@@ -409,3 +409,8 @@ def test_cart_probe_splits_the_policy_into_base_and_arm_and_its_policy_row_is_ro
     assert r["rows"]["feedforward"]["actual_length_m"] == ff["actual_length_m"]
     with pytest.raises(ValueError, match="unknown or no rollout"):
         cp.probe(ckpt, rows=("arm",))
+    # the command line: a route file in, the same rows out as JSON (written atomically, robotmover.files)
+    (tmp_path / "route.json").write_text(json.dumps({"route": ["back"]}))
+    assert cp.main(["--checkpoint", str(ckpt), "--route", str(tmp_path / "route.json"), "--rows", "feedforward",
+                    "--json", str(tmp_path / "probe.json")]) == 0
+    assert json.loads((tmp_path / "probe.json").read_text())["rows"]["feedforward"] == r["rows"]["feedforward"]

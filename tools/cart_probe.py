@@ -22,7 +22,6 @@ ended). SD policies only.
 from __future__ import annotations
 
 import argparse
-import json
 
 ROWS = ("policy", "arm_held", "ff_base", "feedforward")
 BASE_COLUMNS = (0, 1, 5)  # the SD action's planar base columns: vx, vy, yaw rate
@@ -87,6 +86,7 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     from robotmover.cart import load_route
     from robotmover.errors import ConfigError
+    from robotmover.files import write_json
     from robotmover.runtime import init_warp
 
     device = init_warp(args.device)
@@ -103,8 +103,7 @@ def main(argv=None) -> int:
               f"{x.get('actual_length_m', 0):>9.2f} {x.get('cross_track_mean_m', float('nan')):>9.3f} "
               f"{x.get('cross_track_max_m', float('nan')):>8.3f}  {', '.join(x['ended_by']) or '-'}")
     if args.json:
-        with open(args.json, "w") as f:
-            json.dump(r, f, indent=1)
+        write_json(args.json, r)
     return 0
 
 

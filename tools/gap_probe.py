@@ -32,7 +32,6 @@ difference (bias). SD mode, one robot per world.
 from __future__ import annotations
 
 import argparse
-import json
 
 ROWS = ("feedforward", "policy", "policy_arm_ff_base", "policy_base_arm_held")
 BASE_COLUMNS = (("vx", 0), ("vy", 1), ("wz", 5))
@@ -150,6 +149,7 @@ def main(argv=None) -> int:
     p.add_argument("--device", default="cpu")
     p.add_argument("--json", default=None, help="also write the result here")
     args = p.parse_args(argv)
+    from robotmover.files import write_json
     from robotmover.runtime import init_warp
 
     device = init_warp(args.device)
@@ -173,8 +173,7 @@ def main(argv=None) -> int:
             print(f"  {name:<4} {c['ff_mean_abs']:>6.3f} {c['policy_mean_abs']:>8.3f} {c['slope']:>6.2f} "
                   f"{c['corr']:>5.2f} {c['rms_diff']:>8.3f} {c['bias']:>+7.3f}")
     if args.json:
-        with open(args.json, "w") as f:
-            json.dump(r, f, indent=1)
+        write_json(args.json, r)
     return 0
 
 

@@ -25,7 +25,6 @@ backward clips. The SD layout only (base twist, arm offsets, gripper last); one 
 from __future__ import annotations
 
 import argparse
-import json
 
 
 def probe(checkpoint=None, agent=None, *, demos: str = "chair-seed1", modes=("backward", "forward"),
@@ -119,6 +118,7 @@ def main(argv=None) -> int:
     p.add_argument("--device", default="cpu")
     p.add_argument("--json", default=None, help="also write the result here")
     args = p.parse_args(argv)
+    from robotmover.files import write_json
     from robotmover.runtime import init_warp
 
     device = init_warp(args.device)
@@ -135,8 +135,7 @@ def main(argv=None) -> int:
         print(f"{m:<14} {row['episodes']:>8} {row['steps_mean']:>6.0f} {row['vx']:>+7.3f} {row['squeeze']:>+8.2f} "
               f"{row['contact']:>8.2f} {row['force']:>8.0f} {row['lag']:>6.2f}  {row['ended_by']}")
     if args.json:
-        with open(args.json, "w") as f:
-            json.dump(r, f, indent=1)
+        write_json(args.json, r)
     return 0
 
 
