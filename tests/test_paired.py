@@ -72,3 +72,34 @@ def test_compare_paired_prints_each_run_against_the_reference(tmp_path, capsys):
     assert "at least one other run" in capsys.readouterr().err
     assert main(["compare", rm, rl, "--paired", str(tmp_path / "none"), "--out", str(tmp_path / "c.png")]) == 2
     assert "none" in capsys.readouterr().err
+
+
+def test_compare_draws_scripted_agents_beside_methods_and_pairs_them(tmp_path, capsys, monkeypatch):
+    """`eval --agent` summaries carry the agent as their method (scripted, feedforward, ...): the comparison plot
+    has a bar for each of them after the method table's (none is dropped; agents alone used to fail drawing an
+    empty legend), and compare pairs one agent set-up against another."""
+    import matplotlib.figure
+
+    from robotmover.train.plots import METHOD_LABEL
+
+    legends = []
+    real = matplotlib.figure.Figure.savefig
+
+    def keep_legend(fig, *a, **k):
+        legends.append([t.get_text() for ax in fig.axes if ax.get_legend() for t in ax.get_legend().get_texts()])
+        return real(fig, *a, **k)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", keep_legend)
+    clips = ["c0", "c1", "c2"]
+    base = np.array([[0.9, 0.8], [0.95, 0.9], [0.3, 0.5]])
+    runs = {"scripted-a0": (base, "scripted"), "scripted-a2": (base + 0.02, "scripted"),
+            "ff-a0": (base - 0.05, "feedforward"), "rm-s0": (base - 0.3, "robotmover")}
+    for name, (scores, method) in runs.items():
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "eval.json").write_text(json.dumps(_summary(scores, clips, method)))
+    a0, a2 = str(tmp_path / "scripted-a0"), str(tmp_path / "scripted-a2")
+    assert main(["compare", a0, a2, "--paired", a0, "--out", str(tmp_path / "agents.png")]) == 0
+    assert "+0.020 +- 0.000" in capsys.readouterr().out and (tmp_path / "agents.png").stat().st_size > 0
+    assert legends[-1] == ["scripted"]
+    assert main(["compare", *(str(tmp_path / n) for n in runs), "--out", str(tmp_path / "all.png")]) == 0
+    assert legends[-1] == [METHOD_LABEL["robotmover"], "feedforward", "scripted"]

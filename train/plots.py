@@ -181,7 +181,8 @@ def plot_comparison(groups: dict, out) -> pathlib.Path:
     plt = _plt()
     out = pathlib.Path(out)
     keys = sorted(groups)
-    methods = [m for m in METHODS if any(m in groups[k] for k in keys)]  # in the method table's order
+    methods = [m for m in METHODS if any(m in groups[k] for k in keys)]  # in the method table's order,
+    methods += sorted({m for k in keys for m in groups[k]} - set(methods))  # then scripted agents (eval --agent)
     width = 0.8 / max(len(methods), 1)
     fig, ax = plt.subplots(figsize=(max(6, 2.2 * len(keys)), 4), constrained_layout=True)
     for j, m in enumerate(methods):
@@ -195,7 +196,7 @@ def plot_comparison(groups: dict, out) -> pathlib.Path:
     ax.set_xticks(range(len(keys)), [f"{o} {md.upper()}" for o, md in keys])
     ax.set_ylim(0, 1)
     ax.set_ylabel("tracking score")
-    ax.legend(ncol=len(methods), fontsize=8, loc="upper center")
+    ax.legend(ncol=max(len(methods), 1), fontsize=8, loc="upper center")
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
