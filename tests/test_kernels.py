@@ -36,7 +36,7 @@ from robotmover.kernels import obs as kobs
 from robotmover.kernels import reference as kref
 from robotmover.kernels import reward as kreward
 from robotmover.kernels.action import (ActionMap, KinematicBase, apply_actions, integrate_kinematic_base,
-                                       object_frame_bases)
+                                       object_frame_bases, ramp_base_twist)
 from robotmover.kernels.state import WorldState
 
 SENTINEL = -12345.0
@@ -776,6 +776,37 @@ def test_apply_actions_match_reference(device, mode):
     live = motor_coord >= 0
     jt_ref[:, motor_coord[live]] = target[:, live]
     np.testing.assert_allclose(jt.numpy().reshape(W, C), jt_ref, atol=1e-6)
+
+
+@pytest.mark.parametrize("accel", [(2.0, 3.0), (0.0, 1.5), (0.0, 0.0)])
+def test_base_twist_ramp_matches_reference(device, accel):
+    """``ramp_base_twist``: the linear and the angular part each move toward the command by at most
+    accel * dt (the change's direction kept), a limit <= 0 follows at once; worlds already within a
+    step of their command land on it."""
+    rng = np.random.default_rng(int(1000 * accel[0] + 10 * accel[1]) + 17)
+    W, dt = 64, 0.005
+    cmd = rng.normal(size=(W, 6))
+    cur = rng.normal(size=(W, 6))
+    near = rng.random(W) < 0.25
+    cur[near] = cmd[near] + rng.normal(size=(near.sum(), 6)) * 1e-3  # within one substep's change
+    twist = A(cur, wp.spatial_vector, device)
+    wp.launch(ramp_base_twist, dim=W, device=device, inputs=[A(cmd, wp.spatial_vector, device), accel[0], accel[1], dt],
+              outputs=[twist])
+    want = cur.astype(np.float64).copy()
+    for part, limit in ((slice(0, 3), accel[0]), (slice(3, 6), accel[1])):
+        d = cmd[:, part] - cur[:, part]
+        n = np.linalg.norm(d, axis=-1, keepdims=True)
+        if limit > 0:
+            d = np.where(n > limit * dt, d * (limit * dt / n), d)
+        want[:, part] += d
+    got = twist.numpy().reshape(W, 6)
+    np.testing.assert_allclose(got, want, atol=1e-6)
+    lin = np.linalg.norm(got[:, :3] - cur[:, :3], axis=-1)
+    if accel[0] > 0:
+        assert lin.max() <= accel[0] * dt + 1e-6 and lin[~near].min() > 0.99 * accel[0] * dt
+    else:
+        np.testing.assert_allclose(got[:, :3], cmd[:, :3], atol=1e-6)
+    np.testing.assert_allclose(got[near], cmd[near], atol=1e-6)
 
 
 def test_kinematic_base_integration_matches_reference(device):
