@@ -414,3 +414,20 @@ def test_cart_probe_splits_the_policy_into_base_and_arm_and_its_policy_row_is_ro
     assert cp.main(["--checkpoint", str(ckpt), "--route", str(tmp_path / "route.json"), "--rows", "feedforward",
                     "--json", str(tmp_path / "probe.json")]) == 0
     assert json.loads((tmp_path / "probe.json").read_text())["rows"]["feedforward"] == r["rows"]["feedforward"]
+
+
+def test_noise_probe_counts_every_ending_and_noises_only_the_named_columns(capsys):
+    """tools/noise_probe.py: the endings add up to the episodes; a run repeats exactly at its seed; noise on a
+    column set reaches the env (the action-rate term pays for it), std 0 on any set is the zero policy; the
+    command line passes the env seed through."""
+    probe = _load("noise_probe").probe
+    same = lambda a, b: json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)  # noqa: E731 (NaN lengths)
+    still = probe(0.0, worlds=2, steps=4, seed=5)
+    assert still["seed"] == 5 and still["dims"] == "all"
+    assert still["episodes"] == sum(still["ended_by"].values())
+    assert same(probe(0.0, worlds=2, steps=4, seed=5, dims=[12]), {**still, "dims": [12]})
+    grip = probe(0.5, worlds=2, steps=4, seed=5, dims=[12])
+    assert grip["reward_per_step"] < still["reward_per_step"]  # the action-rate penalty sees the noise
+    assert same(probe(0.5, worlds=2, steps=4, seed=5, dims=[12]), grip)
+    assert _load("noise_probe").main(["--std", "0", "--worlds", "2", "--steps", "2", "--seed", "7"]) == 0
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["seed"] == 7

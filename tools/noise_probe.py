@@ -43,7 +43,7 @@ def probe(std: float, *, worlds: int = 16, steps: int = 200, device: str = "cpu"
             lengths += env.episode.stats.length.numpy()[d].tolist()
     after = env.diagnostics()
     ended = {k: after["terminations"][k] - before["terminations"][k] for k in after["terminations"]}
-    return {"std": std, "dims": list(dims) if dims else "all", "sets": list(sets),
+    return {"std": std, "dims": list(dims) if dims else "all", "sets": list(sets), "seed": seed,
             "episodes": after["episodes"] - before["episodes"], "ended_by": ended,
             "mean_length_s": float(np.mean(lengths)) * env.dt if lengths else float("nan"),
             "reward_per_step": float(np.mean(rewards))}
@@ -57,11 +57,12 @@ def main(argv=None) -> int:
     p.add_argument("--device", default="cpu")
     p.add_argument("--dims", default=None, help="comma-separated action indices that get noise (default: all)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="EnvConfig override")
+    p.add_argument("--seed", type=int, default=3, help="the env's seed (clips, reset noise); the action noise's is fixed")
     args = p.parse_args(argv)
     dims = [int(x) for x in args.dims.split(",")] if args.dims else None
     for std in args.std:
         print(json.dumps(probe(std, worlds=args.worlds, steps=args.steps, device=args.device, dims=dims,
-                               sets=args.set)))
+                               sets=args.set, seed=args.seed)))
     return 0
 
 
