@@ -50,9 +50,29 @@ def test_paired_differences_refuse_runs_scored_on_other_episodes():
         paired_differences([("a", a)], [("b", one_seed)])
     with pytest.raises(ValueError, match="episodes_detail"):
         paired_differences([("a", a)], [("b", {k: v for k, v in a.items() if k != "episodes_detail"})])
+    # one more repeat of an episode than the reference has: a different layout, refused, naming the repeat
     twice = dict(a, episodes_detail=a["episodes_detail"] + a["episodes_detail"][:1])
-    with pytest.raises(ValueError, match="twice"):
-        paired_differences([("a", twice)], [("b", a)])
+    with pytest.raises(ValueError, match="same .clip, seed. episodes.*clip c0, seed 0, repeat 1"):
+        paired_differences([("a", a)], [("b", twice)])
+
+
+def test_paired_differences_pair_the_repeats_of_a_split_smaller_than_clips():
+    """A held-out split of 3 clips scored with --clips 5 repeats 2 clips per seed (each in its own world, with
+    its own reset noise): the k-th repeat pairs with the k-th, a clip's mean averages its repeats and seeds,
+    and the seed count is the seeds', not episodes / clips."""
+    names = ["c0", "c1", "c2", "c0", "c1"]  # eval_clips' np.resize of the split's order
+    rng = np.random.default_rng()
+    ref, run = rng.uniform(0, 1, (2, 5, 2))  # [slot, seed]
+    mk = lambda sc: {"object": "chair", "mode": "sd", "method": "rl", "tracking_score_mean": float(sc.mean()),  # noqa: E731
+                     "tracking_score_std": 0.0, "clips": 5, "seeds": 2,
+                     "episodes_detail": [{"clip": names[i], "seed": s, "score": float(sc[i, s])}
+                                         for s in range(2) for i in range(5)]}
+    out = paired_differences([("ref", mk(ref))], [("run", mk(run))])
+    assert out["clips"] == 3 and out["seeds"] == 2 and out["episodes"] == 10
+    per_clip = lambda sc: np.array([sc[[i for i, n in enumerate(names) if n == c]].mean() for c in ("c0", "c1", "c2")])  # noqa: E731
+    d = per_clip(run) - per_clip(ref)
+    assert out["runs"][0]["diff_mean"] == pytest.approx(d.mean(), abs=1e-12)
+    assert out["runs"][0]["diff_stderr"] == pytest.approx(d.std(ddof=1) / np.sqrt(3), abs=1e-12)
 
 
 def test_compare_paired_prints_each_run_against_the_reference(tmp_path, capsys):

@@ -195,6 +195,14 @@ def test_eval_on_another_demonstration_file_scores_its_clips_and_keeps_the_runs_
     ev = json.loads((out / "eval-unseen.json").read_text())
     assert ev["demos"] == str(unseen) and ev["split"] == "all" and ev["episodes"] == 3
     assert sorted(e["clip"] for e in ev["episodes_detail"]) == sorted(bank.clip_names)
+    assert ev["distinct_clips"] == 3
+    capsys.readouterr()
+    # more clips than the file has: every clip, then repeats (their own worlds and reset noise), and said so
+    assert main(["eval", "--checkpoint", str(trained.dir), "--demos", str(unseen), "--split", "all",
+                 "--clips", "5", "--seeds", "1", "--out", str(out)]) == 0
+    ev = json.loads((out / "eval-unseen.json").read_text())
+    assert ev["clips"] == 5 and ev["distinct_clips"] == 3 and ev["episodes"] == 5
+    assert "the all split has 3 clips, so 2 per seed repeat one" in capsys.readouterr().out
     assert main(["eval", "--checkpoint", str(trained.dir), "--demos", str(tmp_path / "none.npz"),
                  "--device", "cpu", "--out", str(out)]) == 2
     assert "none.npz" in capsys.readouterr().err

@@ -407,8 +407,11 @@ def _eval(args) -> int:
     text = json.dumps(summary, indent=2).encode()
     atomic_write(out / f"eval{suffix}.json", lambda f: f.write(text))
     plot_evaluation(summary, out / f"eval{suffix}.png")
+    distinct = summary.get("distinct_clips", summary["clips"])
+    repeats = (f"; the {args.split} split has {distinct} clips, so {summary['clips'] - distinct} per seed repeat one "
+               "with other reset noise" if distinct < summary["clips"] else "")
     print(f"tracking score {summary['tracking_score_mean']:.3f} +- {summary['tracking_score_std']:.3f} over "
-          f"{summary['episodes']} episodes ({summary['clips']} clips x {summary['seeds']} seeds); "
+          f"{summary['episodes']} episodes ({summary['clips']} clips x {summary['seeds']} seeds{repeats}); "
           f"success {summary['success_rate']:.0%}; wrote {out / f'eval{suffix}.json'}")
     return 0
 

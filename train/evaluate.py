@@ -109,6 +109,7 @@ def summarize(stats: dict, env, clip: np.ndarray, *, clips: int, seeds: int, **h
     return {
         **header,
         "clips": clips, "seeds": seeds, "episodes": int(len(scores)),
+        "distinct_clips": len(set(names)),  # < clips: the split has fewer, each seed repeats some (eval_clips)
         "tracking_score_mean": float(np.mean(scores)), "tracking_score_std": float(np.std(scores)),
         "per_seed_mean": [float(np.mean(scores[s * clips:(s + 1) * clips])) for s in range(seeds)],
         "success_rate": float(np.mean(reasons == REASON_BITS["time_out"])),

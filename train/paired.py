@@ -18,35 +18,39 @@ import numpy as np
 __all__ = ["clip_means", "paired_differences"]
 
 
-def _episodes(name: str, summary: dict) -> dict[tuple[str, int], float]:
+def _episodes(name: str, summary: dict) -> dict[tuple[str, int, int], float]:
+    """Each episode's score keyed by (clip, seed, repeat). ``repeat`` counts the earlier episodes of the same
+    clip and seed in the file: a split with fewer clips than ``--clips`` repeats its clips within a seed
+    (``eval_clips``), each repeat in its own world with its own reset noise, and two evaluations with the
+    same demos, split, clips and seeds lay their worlds out alike, so the k-th repeat pairs with the k-th."""
     detail = summary.get("episodes_detail") if isinstance(summary, dict) else None
     if not detail:
         raise ValueError(f"{name} has no per-episode scores (episodes_detail): a paired comparison needs the "
                          "eval.json that `robotmover eval` writes, not a training-end summary")
-    out: dict[tuple[str, int], float] = {}
+    out: dict[tuple[str, int, int], float] = {}
+    seen: dict[tuple[str, int], int] = {}
     for e in detail:
         try:
-            key, score = (str(e["clip"]), int(e["seed"])), float(e["score"])
+            clip, seed, score = str(e["clip"]), int(e["seed"]), float(e["score"])
         except (KeyError, TypeError, ValueError):
             raise ValueError(f"{name}: an entry of episodes_detail lacks its clip, seed or score: {e!r}") from None
-        if key in out:
-            raise ValueError(f"{name} scores clip {key[0]} with seed {key[1]} twice")
-        out[key] = score
+        k = seen[clip, seed] = seen.get((clip, seed), -1) + 1
+        out[clip, seed, k] = score
     return out
 
 
 def clip_means(name: str, summary: dict) -> dict[str, float]:
-    """Each clip's episode score averaged over the noise seeds it was scored with."""
+    """Each clip's episode score averaged over the noise seeds (and repeats) it was scored with."""
     per: dict[str, list[float]] = {}
-    for (clip, _), score in sorted(_episodes(name, summary).items()):
+    for (clip, _, _), score in sorted(_episodes(name, summary).items()):
         per.setdefault(clip, []).append(score)
     return {c: float(np.mean(v)) for c, v in per.items()}
 
 
 def paired_differences(reference: list[tuple[str, dict]], runs: list[tuple[str, dict]]) -> dict:
     """``run - reference`` per clip for each of ``runs`` (name, summary), against the per-clip mean of the
-    ``reference`` runs. Every run must have scored exactly the same (clip, seed) episodes as the first
-    reference run (a ValueError names the first that did not)."""
+    ``reference`` runs. Every run must have scored exactly the same (clip, seed, repeat) episodes as the
+    first reference run (a ValueError names the first that did not)."""
     if not reference:
         raise ValueError("a paired comparison needs at least one reference run")
     base_name, base = reference[0]
@@ -55,15 +59,15 @@ def paired_differences(reference: list[tuple[str, dict]], runs: list[tuple[str, 
         other = set(_episodes(name, s))
         if other != keys:
             only_a, only_b = sorted(keys - other), sorted(other - keys)
-            what = (f"{len(only_a)} of {base_name}'s episodes are not in it (first: clip {only_a[0][0]}, seed "
-                    f"{only_a[0][1]})" if only_a else f"it has {len(only_b)} episodes {base_name} has not (first: "
-                    f"clip {only_b[0][0]}, seed {only_b[0][1]})")
+            first = lambda k: f"clip {k[0]}, seed {k[1]}" + (f", repeat {k[2]}" if k[2] else "")  # noqa: E731
+            what = (f"{len(only_a)} of {base_name}'s episodes are not in it (first: {first(only_a[0])})" if only_a
+                    else f"it has {len(only_b)} episodes {base_name} has not (first: {first(only_b[0])})")
             raise ValueError(f"{name} was not scored on the same (clip, seed) episodes as {base_name}: {what}; "
                              "score both with the same --demos, --split, --clips and --seeds")
     clips = sorted(clip_means(base_name, base))
     ref = np.mean([[clip_means(n, s)[c] for c in clips] for n, s in reference], axis=0)
     out = {"reference": [n for n, _ in reference], "clips": len(clips),
-           "seeds": len(keys) // max(len(clips), 1), "reference_mean": float(ref.mean()), "runs": []}
+           "seeds": len({k[1] for k in keys}), "episodes": len(keys), "reference_mean": float(ref.mean()), "runs": []}
     for name, s in runs:
         cm = clip_means(name, s)
         d = np.asarray([cm[c] for c in clips], dtype=np.float64) - ref
