@@ -234,8 +234,10 @@ class ActionConfig:
     base_accel: float = 0.0
     """SD: a linear acceleration limit of the base toward its commanded velocity [m/s^2] (a stand-in for
     the smoothing of Spot's own velocity controller); 0: the base takes each command at once. Off by
-    default: it lowered the scripted ceilings (table 0.83 -> 0.80 at 2 m/s^2) and did not reduce the
-    grasps that exploration noise breaks (docs/results.md)."""
+    default, the paper's velocity-driven base. At 2 m/s^2 (and base_ang_accel 2) exploration noise of
+    std 0.3 drops 1 of 22 probe episodes instead of 18 of 32 and the scripted ceilings hardly move
+    (chair 0.953 / 0.940, stick 0.783 / 0.811); whether learning gains is not measured on a GPU yet
+    (docs/results.md, "Exploration must not break the grasp")."""
     base_ang_accel: float = 0.0
     """SD: the base's angular acceleration limit [rad/s^2]; 0: none."""
     base_frame: str = "robot"
