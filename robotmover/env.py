@@ -136,6 +136,14 @@ class MoveEnv:
         if cfg.action.base_frame == "object" and cfg.mode != "sd":  # before the build: fail at once
             raise ValueError("ActionConfig.base_frame='object' turns SD's base columns into the held object's twist; "
                              f"this env is in {cfg.mode!r} mode (no base columns): use base_frame='robot'")
+        if cfg.action.base_frame == "object" and self.robot_count > 1 and (cfg.action.base_accel > 0
+                                                                           or cfg.action.base_ang_accel > 0):
+            # each base's ramp would clip its own twist change, and the bases would stop moving as one rigid
+            # motion of the object, the point of the object frame with several robots (docs/design.md)
+            raise ValueError(f"ActionConfig.base_accel / base_ang_accel ({cfg.action.base_accel}, "
+                             f"{cfg.action.base_ang_accel}) with base_frame='object' and robot_count="
+                             f"{self.robot_count}: each base would ramp on its own and bend the one rigid motion "
+                             "of the object that all bases follow; use base_frame='robot' or no acceleration limit")
         self.worlds = build_worlds(self.num_envs, WorldSpec(
             object=self.object_spec, robot=self.robot_spec, kinematic_base=(cfg.mode == "sd"),
             legs_touch_ground=cfg.legs_touch_ground, weld_legs=cfg.welds_legs, robot_count=self.robot_count),

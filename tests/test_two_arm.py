@@ -387,6 +387,15 @@ def test_object_frame_is_still_refused_in_fd_with_two_robots():
                           device="cpu", mode="fd", action=ActionConfig(base_frame="object")))
 
 
+@pytest.mark.parametrize("accel", [dict(base_accel=2.0), dict(base_ang_accel=1.0)])
+def test_object_frame_with_two_robots_refuses_a_base_acceleration_limit(accel):
+    """Each base's ramp clips its own twist change, which would bend the one rigid motion of the table that both
+    bases follow: refused by name, before the worlds are built (one robot, or the robot frame, may ramp)."""
+    with pytest.raises(ValueError, match="base_accel.*base_frame='object' and robot_count=2"):
+        MoveEnv(EnvConfig(object="coffee_table", demos="two-arm-symmetric", chain="per_robot", num_envs=W,
+                          device="cpu", action=ActionConfig(base_frame="object", **accel)))
+
+
 def test_two_robot_rollout_chains_name_both_robots_and_both_arms(two_env):
     chains, valid = two_env.rollout_chains(two_env.snapshot(), 0)
     assert set(chains) == {"human", "human_left", "human_right", "robot", "robot_1"}
