@@ -416,7 +416,7 @@ def test_cart_probe_splits_the_policy_into_base_and_arm_and_its_policy_row_is_ro
     assert json.loads((tmp_path / "probe.json").read_text())["rows"]["feedforward"] == r["rows"]["feedforward"]
 
 
-def test_noise_probe_counts_every_ending_and_noises_only_the_named_columns(capsys):
+def test_noise_probe_counts_every_ending_repeats_at_its_seed_and_noises_the_named_columns(capsys):
     """tools/noise_probe.py: the endings add up to the episodes; a run repeats exactly at its seed; noise on a
     column set reaches the env (the action-rate term pays for it), std 0 on any set is the zero policy; the
     command line passes the env seed through."""
