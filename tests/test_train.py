@@ -212,6 +212,36 @@ def test_eval_on_another_demonstration_file_scores_its_clips_and_keeps_the_runs_
     assert "table demonstrations" in capsys.readouterr().err
 
 
+def test_eval_set_on_a_checkpoint_scores_a_perturbed_env_beside_the_runs_own(trained, tmp_path, capsys):
+    """`eval --checkpoint RUN --set KEY=VALUE --out DIR` scores the policy in its own env with the override
+    (here the base's acceleration limit), records it, and leaves the run's eval.json alone; without --out, with
+    the run folder as --out, or with a key the evaluation sets itself it is refused by name; --mode still goes
+    with --agent only."""
+    own = trained.dir / "eval.json"
+    before = own.read_text() if own.exists() else None
+    out = tmp_path / "accel"
+    sets = ["action.base_accel=0.5", "termination.episode_length_s=1.0"]
+    assert main(["eval", "--checkpoint", str(trained.dir), "--clips", "2", "--seeds", "1", "--set", sets[0],
+                 "--set", sets[1], "--out", str(out)]) == 0
+    ev = json.loads((out / "eval.json").read_text())
+    assert ev["env_overrides"] == sets and ev["episodes"] == 2
+    plain = tmp_path / "plain"
+    assert main(["eval", "--checkpoint", str(trained.dir), "--clips", "2", "--seeds", "1", "--out", str(plain)]) == 0
+    ev0 = json.loads((plain / "eval.json").read_text())
+    assert "env_overrides" not in ev0
+    assert all(e["steps"] == 20 for e in ev["episodes_detail"]), "the overrides reach the env: 1 s episodes"
+    assert all(e["steps"] > 20 for e in ev0["episodes_detail"])
+    assert (own.read_text() if own.exists() else None) == before
+    capsys.readouterr()
+    for argv, msg in ((["--set", "action.base_accel=2"], "--out folder other than the run folder"),
+                      (["--set", "action.base_accel=2", "--out", str(trained.dir)], "other than the run folder"),
+                      (["--set", "num_envs=3", "--out", str(tmp_path / "x")], "num_envs=3: the evaluation sets"),
+                      (["--set", "action.nope=1", "--out", str(tmp_path / "y")], "nope"),
+                      (["--mode", "fd"], "--mode goes with --agent")):
+        assert main(["eval", "--checkpoint", str(trained.dir), "--clips", "1", "--seeds", "1", *argv]) == 2, argv
+        assert msg in capsys.readouterr().err, argv
+
+
 def test_compare_draws_time_to_score_curves_from_the_reported_runs(trained, tmp_path, capsys):
     """`compare --curves` plots each run's held-out quick evaluations (progress.csv's eval_score) against
     steps and wall time; a run that never made one is refused by name, before any image is written."""

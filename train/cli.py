@@ -131,7 +131,9 @@ def register(subparsers) -> None:
     e.add_argument("--split", default="eval", choices=("eval", "train", "all"),
                    help="which reference clips: held out of training (default), the training ones, or all")
     e.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="with --agent: override an env config field (e.g. reset.friction_scale=0.5,1.5)")
+                   help="override an env config field (e.g. reset.friction_scale=0.5,1.5): an agent's set-up, or a "
+                        "perturbed evaluation of a checkpoint (e.g. action.base_accel=2), which needs an --out "
+                        "other than its run folder and records the overrides in its JSON")
     e.add_argument("--clips", type=int, default=10, help="reference clips, >= 1")
     e.add_argument("--seeds", type=int, default=5, help="noise seeds per clip, >= 1")
     e.add_argument("--object", default=None, help="evaluate on another object (e.g. a diverse-object variant)")
@@ -382,8 +384,14 @@ def _eval(args) -> int:
 
     _at_least(args.clips, "--clips", 1)
     _at_least(args.seeds, "--seeds", 1)
-    if args.agent is None and (args.mode is not None or args.set):
-        raise ConfigError("--mode and --set go with --agent; a checkpoint evaluates in its own configuration")
+    if args.agent is None and args.mode is not None:
+        raise ConfigError("--mode goes with --agent; a checkpoint evaluates in the mode it was trained in")
+    if args.agent is None and args.set:
+        # a perturbed evaluation: never over the run's own (unperturbed) eval.json
+        if args.out is None or pathlib.Path(args.out).resolve() == _run_dir_of(args.checkpoint).resolve():
+            raise ConfigError("--set on a checkpoint scores a perturbed set-up: give it an --out folder other "
+                              f"than the run folder (whose eval.json is the policy's own score), e.g. --out "
+                              f"{_run_dir_of(args.checkpoint) / 'perturbed'}")
     if args.agent is None:
         out = pathlib.Path(args.out) if args.out else _run_dir_of(args.checkpoint)
     else:
@@ -393,7 +401,7 @@ def _eval(args) -> int:
     if args.agent is None:
         load_checkpoint(args.checkpoint)
         summary = evaluate(args.checkpoint, clips=args.clips, seeds=args.seeds, device=args.device,
-                           object_name=args.object, split=args.split, demos=args.demos)
+                           object_name=args.object, split=args.split, demos=args.demos, env_overrides=args.set)
     else:
         from robotmover.config import EnvConfig, override
 

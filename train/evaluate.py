@@ -131,7 +131,7 @@ def summarize(stats: dict, env, clip: np.ndarray, *, clips: int, seeds: int, **h
 
 def evaluate(checkpoint=None, *, agent: str | None = None, env_config=None, clips: int = 10, seeds: int = 5,
              device: str | None = None, seed: int = 1000, object_name: str | None = None,
-             split: str = "eval", demos: str | None = None) -> dict:
+             split: str = "eval", demos: str | None = None, env_overrides=()) -> dict:
     """Tracking score of a policy on ``clips`` reference clips x ``seeds`` noise seeds, all at once.
 
     The policy is ``checkpoint``'s actor, or a scripted ``agent`` (``zero``, ``scripted``,
@@ -141,8 +141,11 @@ def evaluate(checkpoint=None, *, agent: str | None = None, env_config=None, clip
     clips: the held-out ``eval`` clips (default), the ``train`` clips or ``all``. ``demos`` scores on
     another demonstration file (``EnvConfig.demos``: a .npz or a named set) in place of the one the
     checkpoint trained on, e.g. clips of another generator seed, none of them trained on (with
-    ``split="all"``). Returns a summary dict (mean/std tracking score, per-episode scores, how the
-    episodes ended).
+    ``split="all"``). ``env_overrides`` (``KEY=VALUE`` strings, :func:`robotmover.config.override`)
+    change a checkpoint's env for a perturbed evaluation (e.g. ``action.base_accel=2``); the policy must
+    still fit the env's observation and action, and the keys that the other arguments set are refused.
+    Returns a summary dict (mean/std tracking score, per-episode scores, how the episodes ended; the
+    overrides under ``env_overrides``).
     """
     from robotmover.env import MoveEnv
 
@@ -157,11 +160,25 @@ def evaluate(checkpoint=None, *, agent: str | None = None, env_config=None, clip
         changes["demos"] = str(demos)
     data = load_checkpoint(checkpoint) if checkpoint is not None else None
     cfg = env_config_of(data, fallback=env_config, **changes)
+    overrides = [str(x) for x in env_overrides]
+    if overrides:
+        from robotmover.config import override
+        from robotmover.errors import ConfigError
+
+        if data is None:
+            raise ValueError("evaluate: env_overrides perturb a checkpoint's env; an agent's goes in env_config")
+        own = [x for x in overrides if x.split("=", 1)[0].strip() in ("num_envs", "seed", "device", "object", "demos")]
+        if own:
+            raise ConfigError(f"evaluate: {', '.join(own)}: the evaluation sets these itself (--clips/--seeds, "
+                              "--device, --object, --demos)")
+        cfg = override(cfg, overrides)
     env = MoveEnv(cfg)
     try:
         policy = policy_for(env, data, agent, seed=seed)
         header = {"checkpoint": str(checkpoint), "iteration": int(data["iteration"])} if data is not None \
             else {"agent": agent}
+        if overrides:
+            header["env_overrides"] = overrides
         clip = np.tile(eval_clips(env.bank, clips, split=split), seeds)
         stats = run_episodes(env, policy, clip)
         return summarize(stats, env, clip, clips=clips, seeds=seeds, **header, object=cfg.object, mode=cfg.mode,
