@@ -448,10 +448,7 @@ def _compare(args) -> int:
         if src is None:
             raise FileNotFoundError(f"{d} has no {' or '.join(names)}; run `robotmover eval --checkpoint {d}` "
                                     "first" + ("" if args.eval == "eval.json" else " with the clips that file scores"))
-        try:
-            s = json.loads(src.read_text())
-        except json.JSONDecodeError as e:
-            raise ValueError(f"{src} is not valid JSON: {e}") from None
+        s = _read_json(src)
         missing = [k for k in _SUMMARY_KEYS if not isinstance(s, dict) or k not in s]
         if missing:
             raise ValueError(f"{src} is not an evaluation summary: it lacks {', '.join(missing)}")
@@ -489,6 +486,14 @@ def _compare(args) -> int:
     return 0
 
 
+def _read_json(src: pathlib.Path):
+    """An evaluation file's JSON; a file that is not JSON is named in the error."""
+    try:
+        return json.loads(src.read_text())
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{src} is not valid JSON: {e}") from None
+
+
 def _paired(args, summaries: dict) -> dict:
     """``compare --paired``: the reference runs' evaluation files (``--eval``, no summary.json fallback) and
     every positional run not among them, paired over clips (:func:`train.paired.paired_differences`)."""
@@ -498,16 +503,11 @@ def _paired(args, summaries: dict) -> dict:
     reference = []
     for d in ref_dirs:
         src = pathlib.Path(d) / args.eval
-        if d in summaries and src.is_file():
-            reference.append((d, summaries[d]))
-            continue
         if not src.is_file():
             raise FileNotFoundError(f"--paired {d}: it has no {args.eval}; run `robotmover eval --checkpoint {d}` "
                                     "on the same clips as the runs it is compared with")
-        try:
-            reference.append((d, json.loads(src.read_text())))
-        except json.JSONDecodeError as e:
-            raise ValueError(f"{src} is not valid JSON: {e}") from None
+        # a reference among the compared runs was read from this same file (compare tries --eval first)
+        reference.append((d, summaries[d] if d in summaries else _read_json(src)))
     others = [(d, s) for d, s in summaries.items() if d not in ref_dirs]
     if not others:
         raise ConfigError("--paired: every run given is a reference; name at least one other run to compare")
