@@ -128,3 +128,42 @@ exec {sys.executable} "$@"
     table = r.stdout[r.stdout.index("run "):]
     assert "ok-run latest" in table and "old-run" not in table
     assert "quick eval last 0.450" in table and "collect 0.600 s, update 0.200 s (medians)" in table
+
+
+def test_device_tree_slim_keeps_docs_results_off_a_call_and_restore_gives_the_index_back(tmp_path):
+    """What a device call carries is the tracked files plus the untracked, not-ignored ones: after `slim`
+    nothing under docs/results/ may be either (on disk it stays); `restore` gives back the index it found."""
+    def git(*a, **kw):
+        return subprocess.run(["git", *a], cwd=tmp_path, check=True, capture_output=True, text=True, **kw).stdout
+
+    git("init", "-q")
+    git("config", "user.email", "t@t"), git("config", "user.name", "t")
+    rng = np.random.default_rng()
+    files = {"tools/device_tree.sh": (ROOT / "tools/device_tree.sh").read_bytes(), "README.md": b"x\n"}
+    for i in range(int(rng.integers(2, 5))):
+        files[f"docs/results/run-{i}/policy.pt"] = rng.integers(0, 256, int(rng.integers(100, 900)), dtype=np.uint8).tobytes()
+    for rel, data in files.items():
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / rel).write_bytes(data)
+    git("add", "-A"), git("commit", "-q", "-m", "init")
+    run = lambda *a: subprocess.run(["bash", "tools/device_tree.sh", *a], cwd=tmp_path, capture_output=True, text=True)  # noqa: E731
+
+    assert run("slim").returncode == 0
+    tracked = git("ls-files").split()
+    untracked = git("ls-files", "--others", "--exclude-standard").split()
+    assert not [p for p in tracked + untracked if p.startswith("docs/results/")]
+    assert "README.md" in tracked and "tools/device_tree.sh" in tracked
+    assert all((tmp_path / rel).read_bytes() == data for rel, data in files.items())  # the files stay on disk
+    assert run("status").stdout.startswith("slim")
+    assert run("slim").returncode == 0  # idempotent
+
+    assert run("restore").returncode == 0
+    assert git("status", "--porcelain") == ""
+    assert git("ls-files").split() == sorted(files)
+    assert run("status").stdout.startswith("full")
+
+    (tmp_path / "README.md").write_text("y\n")
+    git("add", "README.md")
+    refused = run("slim")
+    assert refused.returncode == 2 and "staged" in refused.stderr
+    assert "docs/results/run-0/policy.pt" in git("ls-files").split()
