@@ -616,6 +616,24 @@ def test_a_slim_checkpoint_evaluates_and_refuses_to_resume(trained, tmp_path):
         train(None, resume=str(copy), log=lambda line: None, evaluate_at_end=False)
 
 
+def test_eval_of_slim_policies_writes_beside_each_one_not_in_their_shared_parent(trained, tmp_path, capsys):
+    """docs/results/<date>/<run>/policy.pt: `eval --checkpoint` of two such files writes each run's eval.json
+    in its own folder (it once wrote both to <date>/, the second over the first); a file in a run's
+    checkpoints/ still scores into the run."""
+    from robotmover.train.checkpoint import slim_checkpoint
+    from train.cli_common import run_dir_of
+
+    runs = [tmp_path / "date" / name for name in ("run-a", "run-b")]
+    for run in runs:
+        slim_checkpoint(trained.latest, run / "policy.pt")
+        assert main(["eval", "--checkpoint", str(run / "policy.pt"), "--clips", "1", "--seeds", "1", "--device", "cpu"]) == 0
+        assert str(run / "eval.json") in capsys.readouterr().out
+    assert all(json.loads((run / "eval.json").read_text())["episodes"] == 1 for run in runs)
+    assert not (tmp_path / "date" / "eval.json").exists()
+    assert run_dir_of(trained.latest) == trained.dir and trained.latest.parent.name == "checkpoints"
+    assert run_dir_of(trained.dir) == trained.dir
+
+
 def test_resume_from_a_chosen_checkpoint_cuts_the_curve_back_to_it(tmp_path):
     """--resume RUN --checkpoint model_N.pt continues from iteration N+1: progress.csv keeps rows up
     to N, the run then has each iteration once; a checkpoint of another folder is refused."""
