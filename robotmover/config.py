@@ -230,14 +230,19 @@ class ActionConfig:
     limits cover the demonstrations (object up to 0.78 m/s, 0.6 m/s sideways, 0.58 rad/s) plus the
     lever of ~1 m between the object and the base in turns, below Spot's 1.6 m/s top speed. The
     gripper's offset is RobotSpec.grip_torque / kp: an action in [-1, 1] holds the grasp with no
-    to double the squeeze; it cannot open the gripper (no task here releases the object)."""
+    to double the squeeze; it cannot open the gripper (no task here releases the object).
+    Arm offsets of 0.1 instead of 0.3 rad (with base_frame='object', H200, 3.5 min) raised RobotMover's
+    held-out chair score from 0.685 to 0.773 (three seeds), RL's and RL-EE's by 0.06-0.10: the arm can
+    no longer do the base's work. The default keeps 0.3 until the robot frame is measured with 0.1
+    (docs/results.md, "Less arm authority")."""
     base_accel: float = 0.0
     """SD: a linear acceleration limit of the base toward its commanded velocity [m/s^2] (a stand-in for
     the smoothing of Spot's own velocity controller); 0: the base takes each command at once. Off by
     default, the paper's velocity-driven base. At 2 m/s^2 (and base_ang_accel 2) exploration noise of
     std 0.3 drops 1 of 22 probe episodes instead of 18 of 32 and the scripted ceilings hardly move
-    (chair 0.953 / 0.940, stick 0.783 / 0.811); whether learning gains is not measured on a GPU yet
-    (docs/results.md, "Exploration must not break the grasp")."""
+    (chair 0.953 / 0.940, stick 0.783 / 0.811); training does not gain (H200, RobotMover, object frame:
+    0.716 against 0.685 held-out, about what that run's extra steps are worth; docs/results.md, "Less
+    arm authority")."""
     base_ang_accel: float = 0.0
     """SD: the base's angular acceleration limit [rad/s^2]; 0: none."""
     base_frame: str = "robot"
