@@ -122,6 +122,13 @@ def test_reward_probe_reweights_the_terms_as_the_env_pays_them(tmp_path):
         assert s["reward"]["rl"] != s["reward"]["robotmover"]
         assert 0.0 <= s["contact_lost_share"] <= 1.0 and s["gate_flips_per_episode"] >= 0.0
         assert s["cv"]["track"] >= 0.0 and s["cv"]["imitation"] >= 0.0
+    # one column scaled: x1 plays the same episodes as all columns at x1; an unknown column is refused
+    one = _load("reward_probe").scale_probe(ckpt, (1.0, 3.0), clips=2, methods=("robotmover",), columns=("vy",))
+    assert one["columns"] == ["vy"]
+    assert one["scales"]["1.0"]["terms"] == r["scales"]["1.0"]["terms"]
+    assert one["scales"]["3.0"]["terms"] != r["scales"]["3.0"]["terms"]
+    with pytest.raises(ValueError, match="base columns are vx, vy"):
+        _load("reward_probe").scale_probe(ckpt, (1.0,), clips=2, columns=("vq",))
 
 
 def test_solver_sweep_applies_each_setting_and_reports_the_physics_checks(tmp_path):

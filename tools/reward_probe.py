@@ -71,11 +71,16 @@ def probe(obj: str = "chair", agents=("scripted", "zero"), *, worlds: int = 6, s
     return out
 
 
+BASE_COLUMNS = ("vx", "vy", "vz", "wx", "wy", "wz")
+"""The SD action's base columns, in order (with base_frame='object', vx, vy and wz are the object's twist)."""
+
+
 def scale_probe(checkpoint, scales=(1.0, 1.25, 1.5), *, clips: int = 10, device: str = "cpu",
-                seed: int = 1000, methods=("robotmover", "rl")) -> dict:
-    """Play ``checkpoint``'s SD policy on the ``clips`` first held-out clips with its base actions x
-    each of ``scales``; per scale the mean per-step reward terms over each world's first episode, each
-    method's weighted reward on those steps, and how the episodes ended."""
+                seed: int = 1000, methods=("robotmover", "rl"), columns=BASE_COLUMNS) -> dict:
+    """Play ``checkpoint``'s SD policy on the ``clips`` first held-out clips with its base actions (the
+    ``columns`` of BASE_COLUMNS named; default all six) x each of ``scales``; per scale the mean per-step
+    reward terms over each world's first episode, each method's weighted reward on those steps, and how
+    the episodes ended."""
     import dataclasses
 
     import numpy as np
@@ -86,20 +91,25 @@ def scale_probe(checkpoint, scales=(1.0, 1.25, 1.5), *, clips: int = 10, device:
     from robotmover.train.checkpoint import env_config_of, load_checkpoint, policy_for
     from robotmover.train.evaluate import eval_clips, first_episodes
 
+    unknown = [c for c in columns if c not in BASE_COLUMNS]
+    if unknown or not columns:
+        raise ValueError(f"base columns are {', '.join(BASE_COLUMNS)}; got {', '.join(unknown) or 'none'}")
+    idx = [BASE_COLUMNS.index(c) for c in columns]
     data = load_checkpoint(checkpoint)
     cfg = env_config_of(data, num_envs=clips, seed=seed, device=device)
     if cfg.mode != "sd":
         raise ValueError(f"--base-scales scales the SD base columns; this policy was trained in {cfg.mode!r}")
     weights = {m: dataclasses.replace(cfg.reward, method=m, method_weight=1.0).term_weights() for m in methods}
     env = MoveEnv(cfg)
-    out = {"checkpoint": str(checkpoint), "trained_method": cfg.method, "clips": clips, "scales": {}}
+    out = {"checkpoint": str(checkpoint), "trained_method": cfg.method, "clips": clips,
+           "columns": list(columns), "scales": {}}
     try:
         actor = policy_for(env, data)
         clip_ids = eval_clips(env.bank, clips)
         for k in scales:
             def scaled(obs, k=k):
                 a = actor(obs).clone()
-                a[:, :6] *= k  # the base twist columns of the SD action
+                a[:, idx] *= k  # the chosen base twist columns of the SD action
                 return a
 
             reason = np.zeros(clips, dtype=np.int64)
@@ -146,13 +156,20 @@ def main(argv=None) -> int:
     p.add_argument("--checkpoint", default=None, help="play this SD policy instead of the agents")
     p.add_argument("--base-scales", default="1,1.25,1.5", help="with --checkpoint: factors on its base actions")
     p.add_argument("--clips", type=int, default=10, help="with --checkpoint: held-out clips (one world each)")
+    p.add_argument("--base-columns", default=",".join(BASE_COLUMNS),
+                   help=f"with --checkpoint: which base columns the factors scale ({','.join(BASE_COLUMNS)})")
     a = p.parse_args(argv)
     if a.checkpoint is not None:
         scales = tuple(float(x) for x in a.base_scales.split(","))
         if not scales or any(not (x >= 0) for x in scales):
             p.error("--base-scales takes non-negative factors, e.g. 1,1.25,1.5")
-        res = scale_probe(a.checkpoint, scales, clips=a.clips, device=a.device)
-        print(f"{res['checkpoint']} (trained: {res['trained_method']}), {res['clips']} held-out clips")
+        try:
+            res = scale_probe(a.checkpoint, scales, clips=a.clips, device=a.device,
+                              columns=tuple(c.strip() for c in a.base_columns.split(",") if c.strip()))
+        except ValueError as exc:
+            p.error(str(exc))
+        print(f"{res['checkpoint']} (trained: {res['trained_method']}), {res['clips']} held-out clips, "
+              f"base columns scaled: {','.join(res['columns'])}")
         print(f"{'base x':>6} {'track':>7} {'imitation':>9} {'regularizers':>12} {'RM reward':>10} {'RL reward':>10} "
               f"{'no contact':>10} {'gate flips':>10} {'cv track':>8} {'cv imit.':>8}  ended")
         for k, r in res["scales"].items():
