@@ -621,7 +621,7 @@ def test_eval_of_slim_policies_writes_beside_each_one_not_in_their_shared_parent
     in its own folder (it once wrote both to <date>/, the second over the first); a file in a run's
     checkpoints/ still scores into the run."""
     from robotmover.train.checkpoint import slim_checkpoint
-    from train.cli_common import run_dir_of
+    from robotmover.train.cli_common import run_dir_of
 
     runs = [tmp_path / "date" / name for name in ("run-a", "run-b")]
     for run in runs:
