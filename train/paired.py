@@ -41,8 +41,12 @@ def _episodes(name: str, summary: dict) -> dict[tuple[str, int, int], float]:
 
 def clip_means(name: str, summary: dict) -> dict[str, float]:
     """Each clip's episode score averaged over the noise seeds (and repeats) it was scored with."""
+    return _means(_episodes(name, summary))
+
+
+def _means(episodes: dict[tuple[str, int, int], float]) -> dict[str, float]:
     per: dict[str, list[float]] = {}
-    for (clip, _, _), score in sorted(_episodes(name, summary).items()):
+    for (clip, _, _), score in sorted(episodes.items()):
         per.setdefault(clip, []).append(score)
     return {c: float(np.mean(v)) for c, v in per.items()}
 
@@ -54,9 +58,12 @@ def paired_differences(reference: list[tuple[str, dict]], runs: list[tuple[str, 
     if not reference:
         raise ValueError("a paired comparison needs at least one reference run")
     base_name, base = reference[0]
-    keys = set(_episodes(base_name, base))
+    base_episodes = _episodes(base_name, base)
+    keys = set(base_episodes)
+    means = [_means(base_episodes)]  # each run's per-clip means, its episodes parsed once, in order
     for name, s in [*reference[1:], *runs]:
-        other = set(_episodes(name, s))
+        episodes = _episodes(name, s)
+        other = set(episodes)
         if other != keys:
             only_a, only_b = sorted(keys - other), sorted(other - keys)
             first = lambda k: f"clip {k[0]}, seed {k[1]}" + (f", repeat {k[2]}" if k[2] else "")  # noqa: E731
@@ -64,12 +71,12 @@ def paired_differences(reference: list[tuple[str, dict]], runs: list[tuple[str, 
                     else f"it has {len(only_b)} episodes {base_name} has not (first: {first(only_b[0])})")
             raise ValueError(f"{name} was not scored on the same (clip, seed) episodes as {base_name}: {what}; "
                              "score both with the same --demos, --split, --clips and --seeds")
-    clips = sorted(clip_means(base_name, base))
-    ref = np.mean([[clip_means(n, s)[c] for c in clips] for n, s in reference], axis=0)
+        means.append(_means(episodes))
+    clips = sorted(means[0])
+    ref = np.mean([[m[c] for c in clips] for m in means[:len(reference)]], axis=0)
     out = {"reference": [n for n, _ in reference], "clips": len(clips),
            "seeds": len({k[1] for k in keys}), "episodes": len(keys), "reference_mean": float(ref.mean()), "runs": []}
-    for name, s in runs:
-        cm = clip_means(name, s)
+    for (name, _), cm in zip(runs, means[len(reference):]):
         d = np.asarray([cm[c] for c in clips], dtype=np.float64) - ref
         se = float(d.std(ddof=1) / math.sqrt(len(d))) if len(d) > 1 else float("nan")
         out["runs"].append({"run": name, "mean": float(np.mean([cm[c] for c in clips])),
