@@ -714,3 +714,24 @@ def test_the_quick_evaluation_can_select_best_on_a_validation_set(tmp_path):
         _preflight(TrainConfig(env=env_cfg, best_eval_demos="table-n2"))
     with pytest.raises(ConfigError):
         TrainConfig(best_eval_demos=" ")
+
+
+def test_the_quick_evaluation_scores_each_clip_under_several_noise_seeds(tmp_path):
+    """best_eval_seeds: clips x seeds worlds, world s * clips + k plays clip k, and the copies of a clip
+    see different noise (ten single episodes did not select a better best.pt, docs/results.md "Nine
+    minutes alone"); fewer than one seed is refused."""
+    from robotmover.train.evaluate import run_episodes
+    from robotmover.train.runner import _QuickEval
+
+    cfg = TrainConfig(best_eval_clips=3, best_eval_seeds=2, best_eval_seconds=1.0)
+    env, clip = _QuickEval(Run(tmp_path / "a"), cfg, EnvConfig(device="cpu")).build()
+    try:
+        assert env.num_envs == 6 and len(set(clip[:3].tolist())) == 3
+        np.testing.assert_array_equal(clip[:3], clip[3:])
+        stats = run_episodes(env, lambda obs: torch.full((env.num_envs, env.num_actions), 0.3), clip)
+        assert np.isfinite(stats["score"]).all()
+        assert not np.allclose(stats["score"][:3], stats["score"][3:]), "the second seed repeats the first"
+    finally:
+        env.close()
+    with pytest.raises(ConfigError, match="best_eval_seeds"):
+        TrainConfig(best_eval_seeds=0)

@@ -312,7 +312,7 @@ def _scale_actor_head(actor, scale: float) -> None:
 # ------------------------------------------------------------------------------ quick evaluation
 class _QuickEval:
     """Every ``cfg.best_eval_interval`` iterations: the training policy's tracking score on the
-    held-out clips, or on every clip of ``cfg.best_eval_demos`` (one noise seed, its mean action,
+    held-out clips, or on every clip of ``cfg.best_eval_demos`` (``best_eval_seeds`` noise seeds, its mean action,
     episodes cut at ``best_eval_seconds``), in an env of its own built at the first use; the best so
     far is kept as checkpoints/best.pt."""
 
@@ -327,7 +327,7 @@ class _QuickEval:
                 pass
 
     def build(self):
-        """The quick evaluation's env and its clips (one world per clip)."""
+        """The quick evaluation's env and its clips (one world per clip and noise seed)."""
         import dataclasses
 
         from robotmover.env import MoveEnv
@@ -336,12 +336,13 @@ class _QuickEval:
 
         e = self.env_cfg
         term = dataclasses.replace(e.termination, episode_length_s=self.cfg.best_eval_seconds)
-        changes = dict(num_envs=self.cfg.best_eval_clips, seed=1000, termination=term)
+        clips, seeds = self.cfg.best_eval_clips, self.cfg.best_eval_seeds
+        changes = dict(num_envs=clips * seeds, seed=1000, termination=term)
         if self.cfg.best_eval_demos is not None:
             changes["demos"] = self.cfg.best_eval_demos
         env = MoveEnv(dataclasses.replace(e, **changes))
         split = "eval" if self.cfg.best_eval_demos is None else "all"
-        return env, eval_clips(env.bank, self.cfg.best_eval_clips, split=split)
+        return env, np.tile(eval_clips(env.bank, clips, split=split), seeds)  # world s * clips + k: clip k, seed s
 
     def due(self, it: int) -> bool:
         n = self.cfg.best_eval_interval
