@@ -229,12 +229,13 @@ class ActionConfig:
     [rad] (Spot's 6 + 1; another robot needs one value per SD action column, the env checks). The base
     limits cover the demonstrations (object up to 0.78 m/s, 0.6 m/s sideways, 0.58 rad/s) plus the
     lever of ~1 m between the object and the base in turns, below Spot's 1.6 m/s top speed. The
-    gripper's offset is RobotSpec.grip_torque / kp: an action in [-1, 1] holds the grasp with no
-    to double the squeeze; it cannot open the gripper (no task here releases the object).
+    gripper's offset is RobotSpec.grip_torque / kp, the squeeze of the hold: an action of -1 leaves
+    the finger's target at the material (no squeeze), 0 holds the grasp as at reset, +1 squeezes twice
+    as hard; it cannot open the gripper (no task here releases the object).
     Arm offsets of 0.1 instead of 0.3 rad (with base_frame='object', H200, 3.5 min) raised RobotMover's
-    held-out chair score from 0.685 to 0.773 (three seeds), RL's and RL-EE's by 0.06-0.10: the arm can
-    no longer do the base's work. The default keeps 0.3 until the robot frame is measured with 0.1
-    (docs/results.md, "Less arm authority")."""
+    held-out chair score from 0.685 to 0.773 (three seeds; 0.788 after 8.6 min alone on an H100), RL's
+    and RL-EE's by 0.06-0.10: the arm can no longer do the base's work. The default keeps 0.3 until the
+    robot frame is measured with 0.1 (docs/results.md, "Less arm authority", "Nine minutes alone")."""
     base_accel: float = 0.0
     """SD: a linear acceleration limit of the base toward its commanded velocity [m/s^2] (a stand-in for
     the smoothing of Spot's own velocity controller); 0: the base takes each command at once. Off by
