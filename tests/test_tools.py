@@ -242,6 +242,27 @@ def test_aot_cache_writes_cubins_where_a_cuda_load_looks_and_skips_unlaunched_mo
     assert not (tmp_path / "cache" / idle.get_module_identifier()).exists()
 
 
+def test_aot_cache_variants_add_envs_such_as_two_robots_on_top_of_the_product():
+    """--variant: one more env per flag (the two-robot coffee table's modules differ from one robot's),
+    with --set under its own overrides; a bad key is refused by name."""
+    from robotmover.errors import ConfigError
+
+    aot = _load("warp_aot_cache")
+    args = aot._parse(["--modes", "sd", "--methods", "robotmover,rl", "--starts", "grasped", "--worlds", "3",
+                       "--set", "action.base_frame=object",
+                       "--variant", "object=coffee_table", "demos=two-arm-symmetric", "chain=per_robot"])
+    configs = aot.env_configs(args)
+    assert [label for label, _ in configs] == ["chair sd robotmover grasped", "chair sd rl grasped",
+                                               "object=coffee_table demos=two-arm-symmetric chain=per_robot"]
+    two = configs[-1][1]
+    assert (two.object, two.chain, two.demos, two.num_envs, two.device) == ("coffee_table", "per_robot",
+                                                                              "two-arm-symmetric", 3, "cpu")
+    assert all(cfg.action.base_frame == "object" for _, cfg in configs)
+    assert aot.env_configs(aot._parse([])) and not aot._parse([]).variant
+    with pytest.raises(ConfigError, match="no_such_key"):
+        aot.env_configs(aot._parse(["--variant", "no_such_key=1"]))
+
+
 def test_physics_profile_splits_the_substep_into_mujoco_stages(tmp_path, capsys):
     """tools/physics_profile.py: the tree has Newton's step, MuJoCo-Warp's step, its collision and its solver;
     a child never takes longer than its parent; the CPU tracer leaves MuJoCo-Warp's warp module as it was."""

@@ -3,6 +3,9 @@
 
     python tools/warp_aot_cache.py --arch 90 --out scratch/warpcache            # chair SD and FD, both starts
     python tools/warp_aot_cache.py --arch 90 --set reset.start=open --methods robotmover,rl --modes sd
+    python tools/warp_aot_cache.py --arch 90 --modes sd --methods robotmover --starts grasped \
+        --variant object=coffee_table demos=two-arm-symmetric chain=per_robot action.base_frame=object \
+        --variant object=coffee_table demos=two-arm-symmetric chain=aggregate   # + the two-arm runs
 
 A fresh device machine compiles every Warp and MuJoCo-Warp kernel of a training run before its first
 step: ~200 s of a 10-minute device call (`docs/measurements.md`, "Kernel cache across machines").
@@ -45,6 +48,10 @@ def _parse(argv):
                         "then compiles it)")
     p.add_argument("--steps", type=int, default=3, help="env steps of each CPU env (touches every step kernel)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="EnvConfig override")
+    p.add_argument("--variant", action="append", nargs="+", default=[], metavar="KEY=VALUE",
+                   help="also build this configuration: the EnvConfig overrides of one more env, on top of "
+                        "--set (repeat it: one env each), e.g. a two-robot one: object=coffee_table "
+                        "demos=two-arm-symmetric chain=per_robot (its modules differ from one robot's)")
     p.add_argument("--part-size", default="15M")
     args = p.parse_args(argv)
     args.arch = [int(a) for a in args.arch.split(",") if a]
@@ -53,24 +60,35 @@ def _parse(argv):
     return args
 
 
-def _touch_modules(args, log):
-    """Build and step every configured env on the CPU, so that every module they use is created."""
-    import torch
-
+def env_configs(args) -> list[tuple[str, object]]:
+    """(label, EnvConfig) of every env to build: objects x modes x methods x starts with ``--set``, then
+    each ``--variant`` (the defaults with ``--set`` and the variant's own overrides)."""
     from robotmover.config import EnvConfig, RewardConfig, ResetConfig, override
-    from robotmover.env import MoveEnv
 
+    out = []
     for obj, mode, method, start in itertools.product(args.objects.split(","), args.modes.split(","),
                                                        args.methods.split(","), args.starts.split(",")):
         cfg = EnvConfig(object=obj, mode=mode, reward=RewardConfig(method=method), reset=ResetConfig(start=start),
                         num_envs=args.worlds, device="cpu")
-        cfg = override(cfg, args.set)
+        out.append((f"{obj} {mode} {method} {start}", override(cfg, args.set)))
+    for variant in args.variant:
+        out.append((" ".join(variant), override(EnvConfig(num_envs=args.worlds, device="cpu"), args.set + variant)))
+    return out
+
+
+def _touch_modules(args, log):
+    """Build and step every configured env on the CPU, so that every module they use is created."""
+    import torch
+
+    from robotmover.env import MoveEnv
+
+    for label, cfg in env_configs(args):
         t0 = time.time()
         env = MoveEnv(cfg)
         env.reset()
         for _ in range(args.steps):
             env.step(torch.zeros(args.worlds, env.num_actions))
-        log(f"  {obj} {mode} {method} {start}: built and stepped in {time.time() - t0:.1f} s")
+        log(f"  {label}: built and stepped in {time.time() - t0:.1f} s")
         del env
 
 
@@ -109,7 +127,8 @@ def main(argv=None) -> int:
     init_warp("cpu")
     stage = pathlib.Path(tempfile.mkdtemp(prefix="warp-aot-"))
     root = stage / "warpcache" / wp.config.version
-    log(f"building the envs on the CPU ({args.objects} x {args.modes} x {args.methods} x {args.starts})")
+    log(f"building the envs on the CPU ({args.objects} x {args.modes} x {args.methods} x {args.starts}"
+        f"{f', and {len(args.variant)} variant(s)' if args.variant else ''})")
     _touch_modules(args, log)
     t0 = time.time()
     log(f"compiling the loaded modules for sm_{args.arch} into {root}")
