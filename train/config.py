@@ -104,7 +104,8 @@ class TrainConfig:
     """Noise seeds per clip of that quick evaluation (``best_eval_clips x best_eval_seeds`` worlds, as
     ``robotmover eval --seeds``). With one, ten 12-s episodes did not select: on the H100 runs of
     2026-12-22 (docs/results.md, "Nine minutes alone") the best of ten such checks scored 0.763 held-out
-    against the latest checkpoint's 0.788. On a GPU more worlds cost the check almost no time."""
+    against the latest checkpoint's 0.788. Its worlds step in parallel, so on a GPU more of them should
+    cost the check little time (not yet measured)."""
     best_eval_demos: str | None = None
     """Demonstrations of that quick evaluation, all of their clips: a named set or a file
     (``EnvConfig.demos``), e.g. ``chair-seed2``, a validation set apart from both the training and
@@ -124,7 +125,8 @@ class TrainConfig:
     def __post_init__(self):
         validate(self, iterations=at_least(1), rollout_seconds=at_least(0.0, strict=True), eval_clips=at_least(1),
                  nan_reset_share_max=between(0.0, 1.0), logger=one_of(*LOGGERS), best_eval_interval=at_least(0),
-                 best_eval_clips=at_least(1), best_eval_seeds=at_least(1), best_eval_seconds=at_least(0.0, strict=True))
+                 best_eval_clips=at_least(1), best_eval_seeds=at_least(1),
+                 best_eval_seconds=at_least(0.0, strict=True))
         if self.best_eval_demos is not None and not self.best_eval_demos.strip():
             raise ConfigError("TrainConfig.best_eval_demos must be a set name, a file or None, got an empty string")
         if self.run_dir is not None and not self.run_dir.strip():

@@ -312,8 +312,8 @@ def _scale_actor_head(actor, scale: float) -> None:
 # ------------------------------------------------------------------------------ quick evaluation
 class _QuickEval:
     """Every ``cfg.best_eval_interval`` iterations: the training policy's tracking score on the
-    held-out clips, or on every clip of ``cfg.best_eval_demos`` (``best_eval_seeds`` noise seeds, its mean action,
-    episodes cut at ``best_eval_seconds``), in an env of its own built at the first use; the best so
+    held-out clips, or on every clip of ``cfg.best_eval_demos`` (``best_eval_seeds`` noise seeds, its
+    mean action, episodes cut at ``best_eval_seconds``), in an env of its own built at the first use; the best so
     far is kept as checkpoints/best.pt."""
 
     def __init__(self, run: Run, cfg: TrainConfig, env_cfg):
