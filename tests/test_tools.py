@@ -263,6 +263,39 @@ def test_aot_cache_variants_add_envs_such_as_two_robots_on_top_of_the_product():
         aot.env_configs(aot._parse(["--variant", "no_such_key=1"]))
 
 
+def test_aot_cache_merge_keeps_both_caches_modules_and_takes_a_shared_one_from_the_merged(tmp_path):
+    """--merge: a device-packed cache's modules join the CPU-built ones in one packed cache, and --out
+    may be the merged folder itself (its parts are read before they are replaced)."""
+    import subprocess
+
+    aot = _load("warp_aot_cache")
+
+    def cache(root, modules):
+        for name, text in modules.items():
+            (root / "warpcache" / "1.19.0" / name).mkdir(parents=True)
+            (root / "warpcache" / "1.19.0" / name / f"{name}.sm90.cubin").write_text(text)
+
+    device, stage = tmp_path / "device", tmp_path / "stage"
+    cache(device, {"wp_a": "device a", "wp_shared": "device shared"})
+    cache(stage, {"wp_b": "cpu b", "wp_shared": "cpu shared"})
+    packed = tmp_path / "packed"
+    packed.mkdir()
+    subprocess.run(["tar", "-czf", str(packed / "w.tgz"), "-C", str(device), "warpcache"], check=True)
+    subprocess.run(["split", "-b", "200", "-d", str(packed / "w.tgz"), str(packed / "warpcache.tgz.part")], check=True)
+    (packed / "w.tgz").unlink()
+    assert len(list(packed.glob("warpcache.tgz.part*"))) >= 1
+    assert aot.merge_packed_cache(packed, stage) == 3
+    aot.pack(stage, packed, "200")
+    back = tmp_path / "back"
+    back.mkdir()
+    data = b"".join(p.read_bytes() for p in sorted(packed.glob("warpcache.tgz.part*")))
+    subprocess.run(["tar", "-xz", "-C", str(back)], input=data, check=True)
+    got = {m.name: (m / f"{m.name}.sm90.cubin").read_text() for m in (back / "warpcache" / "1.19.0").iterdir()}
+    assert got == {"wp_a": "device a", "wp_b": "cpu b", "wp_shared": "device shared"}
+    with pytest.raises(SystemExit, match="no warpcache.tgz.part"):
+        aot.merge_packed_cache(tmp_path / "empty", stage)
+
+
 def test_physics_profile_splits_the_substep_into_mujoco_stages(tmp_path, capsys):
     """tools/physics_profile.py: the tree has Newton's step, MuJoCo-Warp's step, its collision and its solver;
     a child never takes longer than its parent; the CPU tracer leaves MuJoCo-Warp's warp module as it was."""

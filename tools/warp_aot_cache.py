@@ -4,8 +4,10 @@
     python tools/warp_aot_cache.py --arch 90 --out scratch/warpcache            # chair SD and FD, both starts
     python tools/warp_aot_cache.py --arch 90 --set reset.start=open --methods robotmover,rl --modes sd
     python tools/warp_aot_cache.py --arch 90 --modes sd --methods robotmover --starts grasped \
+        --variant object=coffee_table demos=two-arm-symmetric chain=per_robot \
         --variant object=coffee_table demos=two-arm-symmetric chain=per_robot action.base_frame=object \
-        --variant object=coffee_table demos=two-arm-symmetric chain=aggregate   # + the two-arm runs
+        --variant object=coffee_table demos=two-arm-symmetric chain=aggregate \
+        --merge scratch/warpcache --out scratch/warpcache   # the two-arm runs' modules added to a device's cache
 
 A fresh device machine compiles every Warp and MuJoCo-Warp kernel of a training run before its first
 step: ~200 s of a 10-minute device call (`docs/measurements.md`, "Kernel cache across machines").
@@ -53,6 +55,10 @@ def _parse(argv):
                         "--set (repeat it: one env each), e.g. a two-robot one: object=coffee_table "
                         "demos=two-arm-symmetric chain=per_robot (its modules differ from one robot's)")
     p.add_argument("--part-size", default="15M")
+    p.add_argument("--merge", action="append", default=[], metavar="DIR",
+                   help="also keep the modules of the cache packed in DIR/warpcache.tgz.part* (e.g. one a device "
+                        "packed, which holds the CUDA-only variants too): one cache for both kinds of run; a "
+                        "module in both is taken from DIR")
     args = p.parse_args(argv)
     args.arch = [int(a) for a in args.arch.split(",") if a]
     if not args.arch:
@@ -134,16 +140,33 @@ def main(argv=None) -> int:
     log(f"compiling the loaded modules for sm_{args.arch} into {root}")
     done, skipped = compile_loaded_modules(root, args.arch, log)
     log(f"compiled {done} modules ({skipped} skipped) in {time.time() - t0:.1f} s")
-    out = pathlib.Path(args.out)
+    for d in args.merge:
+        log(f"merged the cache of {d}: {merge_packed_cache(pathlib.Path(d), stage)} modules in all")
+    size = pack(stage, pathlib.Path(args.out), args.part_size)
+    log(f"wrote {args.out}/warpcache.tgz.part* ({size / 2**20:.1f} MiB) for tools/gpu_setup.sh")
+    return 0
+
+
+def merge_packed_cache(src: pathlib.Path, stage: pathlib.Path) -> int:
+    """Unpack the cache packed in ``src/warpcache.tgz.part*`` over ``stage/warpcache`` (its modules
+    replace the stage's of the same name); returns how many module folders the stage holds then."""
+    parts = sorted(src.glob("warpcache.tgz.part*"))
+    if not parts:
+        raise SystemExit(f"--merge {src}: no warpcache.tgz.part* there")
+    data = b"".join(p.read_bytes() for p in parts)
+    subprocess.run(["tar", "-xz", "-C", str(stage)], input=data, check=True)
+    return len([m for v in (stage / "warpcache").iterdir() if v.is_dir() for m in v.iterdir() if m.is_dir()])
+
+
+def pack(stage: pathlib.Path, out: pathlib.Path, part_size: str) -> int:
+    """``stage/warpcache`` as ``out/warpcache.tgz.partNN`` (earlier parts there removed); returns the bytes."""
     out.mkdir(parents=True, exist_ok=True)
-    for old in out.glob("warpcache.tgz.part*"):
-        old.unlink()
     tgz = stage / "warpcache.tgz"
     subprocess.run(["tar", "-czf", str(tgz), "-C", str(stage), "warpcache"], check=True)
-    subprocess.run(["split", "-b", args.part_size, "-d", str(tgz), str(out / "warpcache.tgz.part")], check=True)
-    size = sum(p.stat().st_size for p in out.glob("warpcache.tgz.part*"))
-    log(f"wrote {out}/warpcache.tgz.part* ({size / 2**20:.1f} MiB) for tools/gpu_setup.sh")
-    return 0
+    for old in out.glob("warpcache.tgz.part*"):  # after the merge read them: --out may be a --merge folder
+        old.unlink()
+    subprocess.run(["split", "-b", part_size, "-d", str(tgz), str(out / "warpcache.tgz.part")], check=True)
+    return sum(p.stat().st_size for p in out.glob("warpcache.tgz.part*"))
 
 
 if __name__ == "__main__":
