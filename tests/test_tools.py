@@ -492,3 +492,50 @@ def test_noise_probe_counts_every_ending_repeats_at_its_seed_and_noises_the_name
     assert same(probe(0.5, worlds=2, steps=4, seed=5, dims=[12]), grip)
     assert _load("noise_probe").main(["--std", "0", "--worlds", "2", "--steps", "2", "--seed", "7"]) == 0
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["seed"] == 7
+
+
+def test_clip_kinds_groups_each_episode_by_its_clips_target_velocity(tmp_path, capsys):
+    """tools/clip_kinds.py: the kind follows the documented mean-|velocity| thresholds (checked on made-up
+    clips, at the boundaries too), and each run's per-kind means are those of its episodes (against a
+    float64 grouping done here on a real clip set with random scores); bad input is named."""
+    from robotmover.demos import named_reference_bank
+
+    ck = _load("clip_kinds")
+    T = 20
+    row = lambda vx, vy, wz: np.tile([vx, vy, wz], (T, 1))  # noqa: E731
+    assert ck.clip_kind(row(0.3, 0, 0)) == "forward" and ck.clip_kind(row(-0.3, 0, 0)) == "forward"
+    assert ck.clip_kind(row(0, 0.3, 0)) == "sideways" and ck.clip_kind(row(0, 0, -0.3)) == "turn"
+    assert ck.clip_kind(row(0.3, 0, 0.3)) == "forward+turn" and ck.clip_kind(row(0, 0, 0)) == "still"
+    assert ck.clip_kind(row(0.1, 0.15, 0.15)) == "forward", ">= 0.1 forward; sideways and turn need more than 0.15"
+    alternating = np.array([[0.4, 0, 0], [-0.4, 0, 0]] * 10)  # mean |vx|, not mean vx
+    assert ck.clip_kind(alternating) == "forward"
+    with pytest.raises(ValueError, match="target velocity"):
+        ck.clip_kind(np.zeros((5, 2)))
+
+    bank = named_reference_bank("chair-n8")
+    rng = np.random.default_rng()
+    episodes, expected = [], {}
+    for k in range(bank.num_clips):
+        tv = bank.target_vel[bank.clip_slice(k)].astype(np.float64)
+        m = np.abs(tv).mean(axis=0)
+        kind = "+".join(n for n, on in (("forward", m[0] >= 0.1), ("sideways", m[1] > 0.15), ("turn", m[2] > 0.15))
+                        if on) or "still"
+        for seed in range(2):
+            score = float(rng.uniform())
+            episodes.append({"clip": bank.clip_names[k], "seed": seed, "score": score})
+            expected.setdefault(kind, []).append(score)
+    f = tmp_path / "eval.json"
+    f.write_text(json.dumps({"episodes_detail": episodes}))
+    assert ck.main(["--demos", "chair-n8", f"a={f}", "--json", str(tmp_path / "k.json")]) == 0
+    got = json.loads((tmp_path / "k.json").read_text())["runs"]["a"]
+    assert set(got["by_kind"]) == set(expected)
+    for kind, scores in expected.items():
+        assert got["by_kind"][kind] == pytest.approx(np.mean(scores), abs=1e-12)
+        assert got["episodes"][kind] == len(scores)
+    assert got["all"] == pytest.approx(np.mean([e["score"] for e in episodes]), abs=1e-12)
+    assert "| a |" in capsys.readouterr().out
+    f.write_text(json.dumps({"episodes_detail": [{"clip": "no_such_clip", "score": 0.5}]}))
+    with pytest.raises(SystemExit, match="no_such_clip"):
+        ck.main(["--demos", "chair-n8", str(f)])
+    with pytest.raises(SystemExit, match="no evaluation file"):
+        ck.main(["--demos", "chair-n8", str(tmp_path / "missing.json")])

@@ -1,0 +1,104 @@
+#!/usr/bin/env python3
+"""Tracking score by the kind of motion a clip asks for: where a policy loses its score.
+
+    python tools/clip_kinds.py --demos chair-seed1 rm=RUN/eval-seed1.json rlee=OTHER/eval-seed1.json
+    python tools/clip_kinds.py --demos chair-n50 RUN/eval.json ... --json kinds.json
+
+Each evaluation file is one `robotmover eval` result (its per-episode `episodes_detail`) on the
+clips of ``--demos`` (the set it was scored on: `eval --demos X` scores X). A clip's kind is what
+its target velocity (the policy's observation `[0:3]`, object frame) holds on average over the
+clip: *forward* when mean |vx| >= 0.1 m/s, *sideways* when mean |vy| > 0.15 m/s, *turn* when mean
+|yaw rate| > 0.15 rad/s, joined with "+" (e.g. `forward+turn`; a clip with none of them is
+`still`). The thresholds split the synthetic generator's motion modes (forward, lateral, turn and
+their mixes) on their velocity content, so they apply to any clip set, imported ones too. Prints, per
+run, the mean score of the episodes of each kind (how many episodes each kind has in the header).
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import pathlib
+import sys
+
+import numpy as np
+
+FORWARD_MIN = 0.1
+"""Mean |vx| [m/s] from which a clip counts as moving forward (or backward)."""
+SIDEWAYS_MIN = 0.15
+"""Mean |vy| [m/s] above which a clip counts as moving sideways."""
+TURN_MIN = 0.15
+"""Mean |yaw rate| [rad/s] above which a clip counts as turning."""
+
+
+def clip_kind(target_vel: np.ndarray) -> str:
+    """The kind of a clip from its target velocity rows (vx, vy, yaw rate), as the module docstring says."""
+    tv = np.asarray(target_vel, dtype=np.float64)
+    if tv.ndim != 2 or tv.shape[1] < 3 or len(tv) == 0:
+        raise ValueError(f"clip_kind: target velocity rows (T, 3) expected, got shape {tv.shape}")
+    vx, vy, wz = np.abs(tv[:, :3]).mean(axis=0)
+    parts = [name for name, on in (("forward", vx >= FORWARD_MIN), ("sideways", vy > SIDEWAYS_MIN),
+                                   ("turn", wz > TURN_MIN)) if on]
+    return "+".join(parts) or "still"
+
+
+def kinds_of(bank) -> dict[str, str]:
+    """Clip name -> kind, for every clip of a ReferenceBank."""
+    return {bank.clip_names[k]: clip_kind(bank.target_vel[bank.clip_slice(k)]) for k in range(bank.num_clips)}
+
+
+def scores_by_kind(evaluation: dict, kinds: dict[str, str]) -> dict[str, list[float]]:
+    """An evaluation's episode scores grouped by their clip's kind."""
+    detail = evaluation.get("episodes_detail")
+    if not detail:
+        raise SystemExit("clip_kinds: the evaluation has no episodes_detail (a `robotmover eval` JSON?)")
+    out = collections.defaultdict(list)
+    for ep in detail:
+        if ep["clip"] not in kinds:
+            raise SystemExit(f"clip_kinds: clip {ep['clip']!r} is not in --demos (was it scored on another set?)")
+        out[kinds[ep["clip"]]].append(float(ep["score"]))
+    return dict(out)
+
+
+def _parse(argv):
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("evals", nargs="+", metavar="[LABEL=]EVAL.json", help="robotmover eval results")
+    p.add_argument("--demos", required=True, help="the clip set they were scored on (a named set or a file)")
+    p.add_argument("--json", metavar="FILE", help="also write the table as JSON")
+    return p.parse_args(argv)
+
+
+def main(argv=None) -> int:
+    args = _parse(argv)
+    from robotmover.demos.storage import demo_file_of, load_reference_bank
+
+    try:
+        kinds = kinds_of(load_reference_bank(demo_file_of(args.demos)))
+    except FileNotFoundError as exc:
+        raise SystemExit(f"clip_kinds: --demos {args.demos}: {exc}") from None
+    table = {}
+    for item in args.evals:
+        label, _, path = item.rpartition("=") if "=" in item else ("", "", item)
+        path = pathlib.Path(path)
+        if not path.is_file():
+            raise SystemExit(f"clip_kinds: no evaluation file {path}")
+        table[label or path.parent.name] = scores_by_kind(json.loads(path.read_text()), kinds)
+    order = sorted({k for d in table.values() for k in d})
+    counts = {k: max(len(d.get(k, [])) for d in table.values()) for k in order}
+    print("| run | " + " | ".join(f"{k} ({counts[k]} ep.)" for k in order) + " | all |")
+    print("|---|" + "---:|" * (len(order) + 1))
+    out = {}
+    for label, d in table.items():
+        means = {k: float(np.mean(d[k])) if d.get(k) else float("nan") for k in order}
+        allv = [v for k in order for v in d.get(k, [])]
+        out[label] = {"by_kind": means, "episodes": {k: len(d.get(k, [])) for k in order}, "all": float(np.mean(allv))}
+        print(f"| {label} | " + " | ".join(f"{means[k]:.3f}" for k in order) + f" | {np.mean(allv):.3f} |")
+    if args.json:
+        pathlib.Path(args.json).write_text(json.dumps({"demos": args.demos, "thresholds": {
+            "forward_min": FORWARD_MIN, "sideways_min": SIDEWAYS_MIN, "turn_min": TURN_MIN}, "runs": out}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
