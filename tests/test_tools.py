@@ -539,3 +539,18 @@ def test_clip_kinds_groups_each_episode_by_its_clips_target_velocity(tmp_path, c
         ck.main(["--demos", "chair-n8", str(f)])
     with pytest.raises(SystemExit, match="no evaluation file"):
         ck.main(["--demos", "chair-n8", str(tmp_path / "missing.json")])
+
+    # --subset: one kind's clips as a set of their own, the same reference clip by clip
+    from robotmover.demos.storage import load_reference_bank
+
+    kind = max(expected, key=lambda k: len(expected[k]))
+    assert ck.main(["--demos", "chair-n8", "--subset", kind, str(tmp_path / "sub.npz")]) == 0
+    sub = load_reference_bank(tmp_path / "sub.npz")
+    names = [bank.clip_names[k] for k in range(bank.num_clips)
+             if ck.clip_kind(bank.target_vel[bank.clip_slice(k)]) == kind]
+    assert sub.clip_names == names and sub.num_clips == len(expected[kind]) // 2
+    for k, name in enumerate(sub.clip_names):
+        j = bank.clip_names.index(name)
+        np.testing.assert_allclose(sub.chain_nodes[sub.clip_slice(k)], bank.chain_nodes[bank.clip_slice(j)], atol=1e-6)
+    with pytest.raises(SystemExit, match="no 'no-such-kind' clip"):
+        ck.main(["--demos", "chair-n8", "--subset", "no-such-kind", str(tmp_path / "x.npz")])

@@ -3,6 +3,7 @@
 
     python tools/clip_kinds.py --demos chair-seed1 rm=RUN/eval-seed1.json rlee=OTHER/eval-seed1.json
     python tools/clip_kinds.py --demos chair-n50 RUN/eval.json ... --json kinds.json
+    python tools/clip_kinds.py --demos chair-seed1 --subset sideways chair-seed1-sideways.npz   # a set of one kind
 
 Each evaluation file is one `robotmover eval` result (its per-episode `episodes_detail`) on the
 clips of ``--demos`` (the set it was scored on: `eval --demos X` scores X). A clip's kind is what
@@ -12,6 +13,10 @@ clip: *forward* when mean |vx| >= 0.1 m/s, *sideways* when mean |vy| > 0.15 m/s,
 `still`). The thresholds split the synthetic generator's motion modes (forward, lateral, turn and
 their mixes) on their velocity content, so they apply to any clip set, imported ones too. Prints, per
 run, the mean score of the episodes of each kind (how many episodes each kind has in the header).
+
+``--subset KIND OUT.npz`` writes the clips of one kind as a demonstration file of their own (their
+reference bank rebuilt from the same demonstrations and checked equal to the full set's, clip by
+clip), for any tool that takes ``--demos`` (e.g. `tools/gap_probe.py --demos OUT.npz --split all`).
 """
 
 from __future__ import annotations
@@ -63,10 +68,38 @@ def scores_by_kind(evaluation: dict, kinds: dict[str, str]) -> dict[str, list[fl
 
 def _parse(argv):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("evals", nargs="+", metavar="[LABEL=]EVAL.json", help="robotmover eval results")
+    p.add_argument("evals", nargs="*", metavar="[LABEL=]EVAL.json", help="robotmover eval results")
+    p.add_argument("--subset", nargs=2, metavar=("KIND", "OUT.npz"), help="write the clips of KIND as their own set")
     p.add_argument("--demos", required=True, help="the clip set they were scored on (a named set or a file)")
     p.add_argument("--json", metavar="FILE", help="also write the table as JSON")
-    return p.parse_args(argv)
+    args = p.parse_args(argv)
+    if not args.evals and not args.subset:
+        p.error("give evaluation files, --subset, or both")
+    return args
+
+
+def write_subset(demos: str, kind: str, out: pathlib.Path) -> int:
+    """The clips of ``demos`` of one kind as a demonstration file with its own bank; returns their count."""
+    from robotmover.demos.processing import build_reference_bank
+    from robotmover.demos.storage import demo_file_of, load_demos, save_demos
+
+    full = load_demos(demo_file_of(demos))
+    if full.bank is None:
+        raise SystemExit(f"clip_kinds: {demos} holds no reference bank")
+    kinds = kinds_of(full.bank)
+    chosen = [d for d in full.demos if kinds[d.name] == kind]
+    if not chosen:
+        have = ", ".join(sorted(set(kinds.values())))
+        raise SystemExit(f"clip_kinds: {demos} has no {kind!r} clip (its kinds: {have})")
+    bank = build_reference_bank(chosen)
+    for k, name in enumerate(bank.clip_names):  # the same reference as in the full set
+        j = full.bank.clip_names.index(name)
+        for field in ("target_vel", "obj_pos", "chain_nodes"):
+            a, b = getattr(bank, field)[bank.clip_slice(k)], getattr(full.bank, field)[full.bank.clip_slice(j)]
+            if a.shape != b.shape or not np.allclose(a, b, atol=1e-6):
+                raise SystemExit(f"clip_kinds: the rebuilt reference of {name} differs from {demos}'s ({field})")
+    save_demos(out, chosen, bank)
+    return len(chosen)
 
 
 def main(argv=None) -> int:
@@ -77,6 +110,11 @@ def main(argv=None) -> int:
         kinds = kinds_of(load_reference_bank(demo_file_of(args.demos)))
     except FileNotFoundError as exc:
         raise SystemExit(f"clip_kinds: --demos {args.demos}: {exc}") from None
+    if args.subset:
+        kind, out = args.subset
+        print(f"wrote {write_subset(args.demos, kind, pathlib.Path(out))} {kind} clips of {args.demos} to {out}")
+        if not args.evals:
+            return 0
     table = {}
     for item in args.evals:
         label, _, path = item.rpartition("=") if "=" in item else ("", "", item)
