@@ -312,6 +312,12 @@ class ResetConfig:
     at 4096 worlds on an H100, about a fifth of the step. The dynamics use the new mass either way."""
     min_episode_s: float = 3.0
     """An episode starts at least this long before its clip ends [s]."""
+    clip_repeat: str = ""
+    """Draw the training clips of some kinds more often: ``KIND=N[,KIND=N...]`` counts each clip of KIND
+    N times in the pool episodes start from (uniformly), e.g. ``sideways=3``. Kinds as
+    ``robotmover.demos.kinds`` names them (``forward``, ``sideways``, ``turn``, ``sideways+turn``, ...);
+    '' (default): every clip once. RobotMover lost most on pure sideways clips (docs/results.md, "Nine
+    minutes alone"); whether drawing them more often helps is not yet measured."""
     ik_iterations: int = 30
     """Damped-least-squares iterations of the reset IK."""
     splay: float = 0.35
@@ -330,6 +336,23 @@ class ResetConfig:
                  splay=between(0.0, 0.5 * math.pi), grasp_spacing=_POS, grasp_margin=_NONNEG, reach=_POS, pos_noise=_NONNEG, yaw_noise=between(0.0, math.pi), height_noise=_NONNEG,
                  mass_scale=ordered_range(0.0), friction_scale=ordered_range(0.0),
                  mass_constants=one_of("fast", "exact"), min_episode_s=_NONNEG, ik_iterations=at_least(1))
+        self.clip_repeats()  # refuses a malformed value now, not at the env's build
+
+    def clip_repeats(self) -> dict[str, int]:
+        """``clip_repeat`` as {kind: count}."""
+        from robotmover.demos.kinds import KINDS
+
+        out = {}
+        for item in filter(None, (p.strip() for p in self.clip_repeat.split(","))):
+            kind, eq, n = item.partition("=")
+            kind = kind.strip()
+            if not eq or kind not in KINDS or not n.strip().isdigit() or int(n) < 1:
+                raise ConfigError(f"ResetConfig.clip_repeat: {item!r} is not KIND=N with N >= 1 and KIND one of "
+                                  f"{', '.join(KINDS)}")
+            if kind in out:
+                raise ConfigError(f"ResetConfig.clip_repeat names {kind!r} twice")
+            out[kind] = int(n)
+        return out
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -23,6 +23,7 @@ from dataclasses import asdict
 import numpy as np
 
 from robotmover.config import EnvConfig
+from robotmover.errors import ConfigError
 from robotmover.geometry import quat_rotate
 from robotmover.runtime import init_warp
 
@@ -68,7 +69,7 @@ class MoveEnv:
         bank = regrasp_bank(bank, spec.name, spec.category, spec.grasp.pos)
         self.bank = self._chain_bank(bank, cfg.chain)
         self.clip_count = len(self.bank.clip_start)
-        self.clip_pool_ids = self.bank.split(cfg.clips)
+        self.clip_pool_ids = self._clip_pool(cfg)
         if R > 1:
             self._two_grasps()  # fails early for an object too small for two grasps
         self.open_start = cfg.reset.start == "open"
@@ -88,6 +89,23 @@ class MoveEnv:
             self._capture()
 
     # ------------------------------------------------------------------ construction
+    def _clip_pool(self, cfg: EnvConfig) -> np.ndarray:
+        """The clips episodes start from: the ``cfg.clips`` split, each clip of a kind that
+        ``reset.clip_repeat`` names repeated that many times (the reset draws uniformly from the pool)."""
+        pool = self.bank.split(cfg.clips)
+        repeat = cfg.reset.clip_repeats()
+        if not repeat:
+            return pool
+        from robotmover.demos.kinds import bank_kinds
+
+        kinds = bank_kinds(self.bank)
+        have = sorted({kinds[c] for c in pool})
+        missing = [k for k in repeat if k not in have]
+        if missing:
+            raise ConfigError(f"reset.clip_repeat: the {cfg.clips} clips have no {', '.join(missing)} clip "
+                              f"(their kinds: {', '.join(have)})")
+        return np.repeat(pool, [repeat.get(kinds[c], 1) for c in pool])
+
     @staticmethod
     def _load_bank(cfg: EnvConfig):
         from robotmover.demos import default_reference_bank, demo_file_of, load_reference_bank

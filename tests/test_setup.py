@@ -11,6 +11,7 @@ import warp as wp
 from robotmover.agents import AGENTS, RandomAgent, ScriptedAgent, ZeroAgent, make_agent
 from robotmover.config import EnvConfig
 from robotmover.env import MoveEnv
+from robotmover.errors import ConfigError
 from robotmover.kernels.episode import REASON_BITS, EpisodeStats, Episodes, finish_episodes
 from robotmover.scenes.builder import WorldSpec, build_template
 from robotmover.train.evaluate import eval_clips, run_episodes
@@ -23,6 +24,33 @@ def _env(**kw) -> MoveEnv:
 
 
 # ---------------------------------------------------------------------------------------- split
+def test_clip_repeat_draws_the_named_kinds_more_often_and_refuses_bad_values():
+    """reset.clip_repeat: each training clip of a named kind stands N times in the pool the reset draws
+    from uniformly (the reset's own array too); a malformed value or a kind the split lacks is refused."""
+    from robotmover.config import ResetConfig
+    from robotmover.demos.kinds import KINDS, bank_kinds
+
+    env = _env(num_envs=2, reset=ResetConfig(clip_repeat="sideways=3, turn=2"))
+    try:
+        train = env.bank.split("train")
+        kinds = bank_kinds(env.bank)
+        assert {"sideways", "turn"} <= {kinds[c] for c in train}
+        count = np.bincount(env.clip_pool_ids, minlength=env.bank.num_clips)
+        want = {"sideways": 3, "turn": 2}
+        for c in range(env.bank.num_clips):
+            assert count[c] == (want.get(kinds[c], 1) if c in train else 0), (env.bank.clip_names[c], kinds[c])
+        np.testing.assert_array_equal(env.resets.clip_pool.numpy(), env.clip_pool_ids)
+    finally:
+        env.close()
+    for bad in ("sideways", "sideways=0", "sideways=x", "sideway=2", "sideways=2,sideways=3"):
+        with pytest.raises(ConfigError, match="clip_repeat"):
+            ResetConfig(clip_repeat=bad)
+    absent = [k for k in KINDS if k not in {kinds[c] for c in train}]
+    if absent:
+        with pytest.raises(ConfigError, match=f"no {absent[0]} clip"):
+            _env(num_envs=2, reset=ResetConfig(clip_repeat=f"{absent[0]}=2"))
+
+
 def test_clip_split_is_disjoint_stable_and_every_fifth_by_name():
     env = _env(num_envs=2)
     bank = env.bank

@@ -8,11 +8,10 @@
 Each evaluation file is one `robotmover eval` result (its per-episode `episodes_detail`) on the
 clips of ``--demos`` (the set it was scored on: `eval --demos X` scores X). A clip's kind is what
 its target velocity (the policy's observation `[0:3]`, object frame) holds on average over the
-clip: *forward* when mean |vx| >= 0.1 m/s, *sideways* when mean |vy| > 0.15 m/s, *turn* when mean
-|yaw rate| > 0.15 rad/s, joined with "+" (e.g. `forward+turn`; a clip with none of them is
-`still`). The thresholds split the synthetic generator's motion modes (forward, lateral, turn and
-their mixes) on their velocity content, so they apply to any clip set, imported ones too. Prints, per
-run, the mean score of the episodes of each kind (how many episodes each kind has in the header).
+clip (`robotmover.demos.kinds`): *forward* when mean |vx| >= 0.1 m/s, *sideways* when mean |vy| >
+0.15 m/s, *turn* when mean |yaw rate| > 0.15 rad/s, joined with "+" (e.g. `forward+turn`; a clip
+with none of them is `still`). Prints, per run, the mean score of the episodes of each kind (how
+many episodes each kind has in the header).
 
 ``--subset KIND OUT.npz`` writes the clips of one kind as a demonstration file of their own (their
 reference bank rebuilt from the same demonstrations and checked equal to the full set's, clip by
@@ -29,28 +28,12 @@ import sys
 
 import numpy as np
 
-FORWARD_MIN = 0.1
-"""Mean |vx| [m/s] from which a clip counts as moving forward (or backward)."""
-SIDEWAYS_MIN = 0.15
-"""Mean |vy| [m/s] above which a clip counts as moving sideways."""
-TURN_MIN = 0.15
-"""Mean |yaw rate| [rad/s] above which a clip counts as turning."""
-
-
-def clip_kind(target_vel: np.ndarray) -> str:
-    """The kind of a clip from its target velocity rows (vx, vy, yaw rate), as the module docstring says."""
-    tv = np.asarray(target_vel, dtype=np.float64)
-    if tv.ndim != 2 or tv.shape[1] < 3 or len(tv) == 0:
-        raise ValueError(f"clip_kind: target velocity rows (T, 3) expected, got shape {tv.shape}")
-    vx, vy, wz = np.abs(tv[:, :3]).mean(axis=0)
-    parts = [name for name, on in (("forward", vx >= FORWARD_MIN), ("sideways", vy > SIDEWAYS_MIN),
-                                   ("turn", wz > TURN_MIN)) if on]
-    return "+".join(parts) or "still"
+from robotmover.demos.kinds import FORWARD_MIN, SIDEWAYS_MIN, TURN_MIN, bank_kinds, clip_kind  # noqa: F401
 
 
 def kinds_of(bank) -> dict[str, str]:
     """Clip name -> kind, for every clip of a ReferenceBank."""
-    return {bank.clip_names[k]: clip_kind(bank.target_vel[bank.clip_slice(k)]) for k in range(bank.num_clips)}
+    return dict(zip(bank.clip_names, bank_kinds(bank), strict=True))
 
 
 def scores_by_kind(evaluation: dict, kinds: dict[str, str]) -> dict[str, list[float]]:
