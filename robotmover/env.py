@@ -102,8 +102,8 @@ class MoveEnv:
         have = sorted({kinds[c] for c in pool})
         missing = [k for k in repeat if k not in have]
         if missing:
-            raise ConfigError(f"reset.clip_repeat: the {cfg.clips} clips have no {', '.join(missing)} clip "
-                              f"(their kinds: {', '.join(have)})")
+            raise ConfigError(f"reset.clip_repeat: the clips of the '{cfg.clips}' split have no {', '.join(missing)} "
+                              f"clip (their kinds: {', '.join(have)})")
         return np.repeat(pool, [repeat.get(kinds[c], 1) for c in pool])
 
     @staticmethod

@@ -47,7 +47,7 @@ def test_clip_repeat_draws_the_named_kinds_more_often_and_refuses_bad_values():
             ResetConfig(clip_repeat=bad)
     absent = [k for k in KINDS if k not in {kinds[c] for c in train}]
     if absent:
-        with pytest.raises(ConfigError, match=f"no {absent[0]} clip"):
+        with pytest.raises(ConfigError, match=f"no {absent[0]} clip"):  # named, with the kinds there are
             _env(num_envs=2, reset=ResetConfig(clip_repeat=f"{absent[0]}=2"))
 
 

@@ -539,6 +539,8 @@ def test_clip_kinds_groups_each_episode_by_its_clips_target_velocity(tmp_path, c
         ck.main(["--demos", "chair-n8", str(f)])
     with pytest.raises(SystemExit, match="no evaluation file"):
         ck.main(["--demos", "chair-n8", str(tmp_path / "missing.json")])
+    with pytest.raises(SystemExit, match="--demos"):
+        ck.main(["--demos", str(tmp_path / "no-such.npz"), str(f)])
 
     # --subset: one kind's clips as a set of their own, the same reference clip by clip
     from robotmover.demos.storage import load_reference_bank

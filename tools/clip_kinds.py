@@ -87,11 +87,11 @@ def write_subset(demos: str, kind: str, out: pathlib.Path) -> int:
 
 def main(argv=None) -> int:
     args = _parse(argv)
-    from robotmover.demos.storage import demo_file_of, load_reference_bank
+    from robotmover.demos.storage import DemoFileError, demo_file_of, load_reference_bank
 
     try:
         kinds = kinds_of(load_reference_bank(demo_file_of(args.demos)))
-    except FileNotFoundError as exc:
+    except (FileNotFoundError, DemoFileError) as exc:
         raise SystemExit(f"clip_kinds: --demos {args.demos}: {exc}") from None
     if args.subset:
         kind, out = args.subset
