@@ -534,7 +534,7 @@ def test_clip_kinds_groups_each_episode_by_its_clips_target_velocity(tmp_path, c
         assert got["episodes"][kind] == len(scores)
     assert got["all"] == pytest.approx(np.mean([e["score"] for e in episodes]), abs=1e-12)
     assert "| a |" in capsys.readouterr().out
-    f.write_text(json.dumps({"episodes_detail": [{"clip": "no_such_clip", "score": 0.5}]}))
+    f.write_text(json.dumps({"episodes_detail": [{"clip": "no_such_clip", "seed": 0, "score": 0.5}]}))
     with pytest.raises(SystemExit, match="no_such_clip"):
         ck.main(["--demos", "chair-n8", str(f)])
     with pytest.raises(SystemExit, match="no evaluation file"):

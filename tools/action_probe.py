@@ -26,7 +26,7 @@ def probe(checkpoint=None, agent=None, *, clips: int = 10, seeds: int = 1, devic
 
     from robotmover.env import MoveEnv
     from robotmover.train.checkpoint import env_config_of, load_checkpoint, policy_for
-    from robotmover.train.evaluate import eval_clips, first_episodes
+    from robotmover.train.evaluate import eval_worlds, first_episodes
 
     if (checkpoint is None) == (agent is None):
         raise ValueError("action_probe needs --checkpoint or --agent (one of them)")
@@ -41,7 +41,7 @@ def probe(checkpoint=None, agent=None, *, clips: int = 10, seeds: int = 1, devic
             raise ValueError("action_probe reads one robot's SD action; these worlds hold two (chain=per_robot)")
         # a checkpoint's actor, an agent's name, or a callable that makes a policy for the env
         policy = agent(env) if callable(agent) else policy_for(env, data, agent, seed=seed)
-        clip_ids = np.tile(eval_clips(env.bank, clips), seeds)
+        clip_ids = eval_worlds(env.bank, clips, seeds)
         bound = float(cfg.action.clip)
         scale = np.asarray(cfg.action.scale("sd"), dtype=np.float64)
         names = _column_names(env.num_actions)

@@ -36,16 +36,19 @@ def kinds_of(bank) -> dict[str, str]:
     return dict(zip(bank.clip_names, bank_kinds(bank), strict=True))
 
 
-def scores_by_kind(evaluation: dict, kinds: dict[str, str]) -> dict[str, list[float]]:
-    """An evaluation's episode scores grouped by their clip's kind."""
-    detail = evaluation.get("episodes_detail")
-    if not detail:
-        raise SystemExit("clip_kinds: the evaluation has no episodes_detail (a `robotmover eval` JSON?)")
+def scores_by_kind(name: str, evaluation: dict, kinds: dict[str, str]) -> dict[str, list[float]]:
+    """An evaluation's episode scores (read as the paired comparison reads them) grouped by their clip's kind."""
+    from robotmover.train.paired import episode_scores
+
+    try:
+        episodes = episode_scores(name, evaluation)
+    except ValueError as exc:
+        raise SystemExit(f"clip_kinds: {exc}") from None
     out = collections.defaultdict(list)
-    for ep in detail:
-        if ep["clip"] not in kinds:
-            raise SystemExit(f"clip_kinds: clip {ep['clip']!r} is not in --demos (was it scored on another set?)")
-        out[kinds[ep["clip"]]].append(float(ep["score"]))
+    for (clip, _, _), score in episodes.items():
+        if clip not in kinds:
+            raise SystemExit(f"clip_kinds: clip {clip!r} is not in --demos (was it scored on another set?)")
+        out[kinds[clip]].append(score)
     return dict(out)
 
 
@@ -104,7 +107,7 @@ def main(argv=None) -> int:
         path = pathlib.Path(path)
         if not path.is_file():
             raise SystemExit(f"clip_kinds: no evaluation file {path}")
-        table[label or path.parent.name] = scores_by_kind(json.loads(path.read_text()), kinds)
+        table[label or path.parent.name] = scores_by_kind(str(path), json.loads(path.read_text()), kinds)
     order = sorted({k for d in table.values() for k in d})
     counts = {k: max(len(d.get(k, [])) for d in table.values()) for k in order}
     print("| run | " + " | ".join(f"{k} ({counts[k]} ep.)" for k in order) + " | all |")

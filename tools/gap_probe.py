@@ -61,7 +61,7 @@ def probe(checkpoint, *, demos: str | None = None, split: str = "eval", clips: i
     from robotmover.env import MoveEnv
     from robotmover.kernels.reward import TERMS
     from robotmover.train.checkpoint import env_config_of, load_checkpoint, policy_for
-    from robotmover.train.evaluate import eval_clips, run_episodes, summarize
+    from robotmover.train.evaluate import eval_worlds, run_episodes, summarize
 
     if clips < 1 or seeds < 1:
         raise ValueError(f"gap_probe needs clips >= 1 and seeds >= 1, got {clips} and {seeds}")
@@ -107,7 +107,7 @@ def probe(checkpoint, *, demos: str | None = None, split: str = "eval", clips: i
 
             act = ff if row == "feedforward" else mixed
 
-            clip = np.tile(eval_clips(env.bank, clips, split=split), seeds)
+            clip = eval_worlds(env.bank, clips, seeds, split)
             lives, terms, paid = [], [], []
 
             def on_step(a, d, live):

@@ -35,6 +35,13 @@ def eval_clips(bank, clips: int, seed: int = 0, split: str = "eval") -> np.ndarr
     return np.resize(order, clips)
 
 
+def eval_worlds(bank, clips: int, seeds: int, split: str = "eval") -> np.ndarray:
+    """The clip of each world of an evaluation of ``clips`` clips x ``seeds`` noise seeds: world
+    ``s * clips + k`` plays clip ``k`` of :func:`eval_clips` under noise seed ``s`` (the layout
+    :func:`summarize`'s per-seed means and the paired comparison rely on)."""
+    return np.tile(eval_clips(bank, clips, split=split), seeds)
+
+
 def first_episodes(env, policy, clip: np.ndarray, *, steps: int | None = None, desc: str | None = None):
     """Start one episode per world on ``clip`` (frame 0) and play ``policy`` until every world's
     *first* episode has ended (or for at most ``steps`` control steps); yield, after each step,
@@ -179,7 +186,7 @@ def evaluate(checkpoint=None, *, agent: str | None = None, env_config=None, clip
             else {"agent": agent}
         if overrides:
             header["env_overrides"] = overrides
-        clip = np.tile(eval_clips(env.bank, clips, split=split), seeds)
+        clip = eval_worlds(env.bank, clips, seeds, split)
         stats = run_episodes(env, policy, clip)
         return summarize(stats, env, clip, clips=clips, seeds=seeds, **header, object=cfg.object, mode=cfg.mode,
                          method=cfg.method if agent is None else agent, split=split,

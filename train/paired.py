@@ -15,10 +15,10 @@ import math
 
 import numpy as np
 
-__all__ = ["clip_means", "paired_differences"]
+__all__ = ["clip_means", "episode_scores", "paired_differences"]
 
 
-def _episodes(name: str, summary: dict) -> dict[tuple[str, int, int], float]:
+def episode_scores(name: str, summary: dict) -> dict[tuple[str, int, int], float]:
     """Each episode's score keyed by (clip, seed, repeat). ``repeat`` counts the earlier episodes of the same
     clip and seed in the file: a split with fewer clips than ``--clips`` repeats its clips within a seed
     (``eval_clips``), each repeat in its own world with its own reset noise, and two evaluations with the
@@ -41,7 +41,7 @@ def _episodes(name: str, summary: dict) -> dict[tuple[str, int, int], float]:
 
 def clip_means(name: str, summary: dict) -> dict[str, float]:
     """Each clip's episode score averaged over the noise seeds (and repeats) it was scored with."""
-    return _means(_episodes(name, summary))
+    return _means(episode_scores(name, summary))
 
 
 def _means(episodes: dict[tuple[str, int, int], float]) -> dict[str, float]:
@@ -58,11 +58,11 @@ def paired_differences(reference: list[tuple[str, dict]], runs: list[tuple[str, 
     if not reference:
         raise ValueError("a paired comparison needs at least one reference run")
     base_name, base = reference[0]
-    base_episodes = _episodes(base_name, base)
+    base_episodes = episode_scores(base_name, base)
     keys = set(base_episodes)
     means = [_means(base_episodes)]  # each run's per-clip means, its episodes parsed once, in order
     for name, s in [*reference[1:], *runs]:
-        episodes = _episodes(name, s)
+        episodes = episode_scores(name, s)
         other = set(episodes)
         if other != keys:
             only_a, only_b = sorted(keys - other), sorted(other - keys)

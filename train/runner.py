@@ -332,7 +332,7 @@ class _QuickEval:
 
         from robotmover.env import MoveEnv
 
-        from .evaluate import eval_clips
+        from .evaluate import eval_worlds
 
         e = self.env_cfg
         term = dataclasses.replace(e.termination, episode_length_s=self.cfg.best_eval_seconds)
@@ -342,7 +342,7 @@ class _QuickEval:
             changes["demos"] = self.cfg.best_eval_demos
         env = MoveEnv(dataclasses.replace(e, **changes))
         split = "eval" if self.cfg.best_eval_demos is None else "all"
-        return env, np.tile(eval_clips(env.bank, clips, split=split), seeds)  # world s * clips + k: clip k, seed s
+        return env, eval_worlds(env.bank, clips, seeds, split)
 
     def due(self, it: int) -> bool:
         n = self.cfg.best_eval_interval
