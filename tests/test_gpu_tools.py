@@ -30,6 +30,22 @@ def test_bundle_split_keeps_the_bytes_in_order(tmp_path):
     assert not (tmp_path / "b9").exists()
 
 
+def test_bundle_split_into_ten_or_more_parts_checks_them_in_cut_order_not_folder_order(tmp_path):
+    # b1 b10 b11 ... b2 is the folders' glob order; the parts must be checked (and joined) as part.00, part.01, ...
+    rng = np.random.default_rng()
+    halves = [rng.integers(0, 256, n, dtype=np.uint8).tobytes() for n in (int(rng.integers(7000, 9000)), int(rng.integers(4000, 6000)))]
+    for sub, name, data in (("p1", "part.00", halves[0]), ("p2", "part.01", halves[1])):
+        (tmp_path / sub).mkdir()
+        (tmp_path / sub / name).write_bytes(data)
+    res = subprocess.run(["bash", str(ROOT / "tools/gpu_bundle_split.sh"), str(tmp_path), "1K"],
+                         capture_output=True, text=True, env={**os.environ, "LC_ALL": "C"})
+    assert res.returncode == 0, res.stderr
+    parts = sorted(tmp_path.glob("b*/part.*"), key=lambda p: p.name)
+    assert len(parts) == -(-sum(len(h) for h in halves) // 1024) >= 10
+    assert [p.parent.name for p in parts] == [f"b{i + 1}" for i in range(len(parts))]
+    assert b"".join(p.read_bytes() for p in parts) == halves[0] + halves[1]
+
+
 def test_bundle_trim_drops_what_training_never_imports_and_keeps_the_rest(tmp_path):
     site = tmp_path / "site"
     keep = ["warp/bin/warp.so", "mujoco/__init__.py", "mujoco/experimental/dear_imgui/x.py", "newton/_src/sim/a.py"]

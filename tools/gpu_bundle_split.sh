@@ -44,10 +44,12 @@ rm -f "$tmp/trimmed.tar.xz"
 rm -rf b[0-9]*
 i=1; for f in "$tmp"/part.*; do mkdir -p "b$i"; mv "$f" "b$i/"; i=$((i + 1)); done
 rmdir "$tmp"
+# the parts in the order they were cut (part.NN), not the folders' glob order (b1 b10 b11 ... b2 once there are ten)
+in_order() { printf '%s\n' b*/part.* | sort -t/ -k2; }
 if [[ ${TRIM:-0} == 1 ]]; then  # the trimmed archive must unpack
-  cat b*/part.* | xz -t || { echo "trimmed bundle is corrupt" >&2; exit 1; }
+  cat $(in_order) | xz -t || { echo "trimmed bundle is corrupt" >&2; exit 1; }
 else
-  [[ $(cat p1/part.* p2/part.* | md5sum) == $(cat b*/part.* | md5sum) ]] || { echo "split differs" >&2; exit 1; }
+  [[ $(cat p1/part.* p2/part.* | md5sum) == $(cat $(in_order) | md5sum) ]] || { echo "split differs" >&2; exit 1; }
 fi
 du -sh b* | tr '\t' ' '
 if [[ -n $root ]]; then  # a part travels beside the tracked tree: together at most 64 MiB per call
