@@ -10,12 +10,18 @@ import numpy as np
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
-def test_bundle_split_keeps_the_bytes_in_order(tmp_path):
+def _bundle(tmp_path, first: tuple[int, int], second: tuple[int, int]) -> list[bytes]:
+    """A random two-part bundle as gpu-bundle writes it (p1/part.00, p2/part.01), sizes drawn in the ranges."""
     rng = np.random.default_rng()
-    halves = [rng.integers(0, 256, n, dtype=np.uint8).tobytes() for n in (int(rng.integers(5000, 9000)), int(rng.integers(3000, 6000)))]
+    halves = [rng.integers(0, 256, int(rng.integers(*r)), dtype=np.uint8).tobytes() for r in (first, second)]
     for sub, name, data in (("p1", "part.00", halves[0]), ("p2", "part.01", halves[1])):
         (tmp_path / sub).mkdir()
         (tmp_path / sub / name).write_bytes(data)
+    return halves
+
+
+def test_bundle_split_keeps_the_bytes_in_order(tmp_path):
+    halves = _bundle(tmp_path, (5000, 9000), (3000, 6000))
     (tmp_path / "b9").mkdir()  # a stale part of an earlier split must not survive
     (tmp_path / "b9" / "part.09").write_bytes(b"stale")
     subprocess.run(["bash", str(ROOT / "tools/gpu_bundle_split.sh"), str(tmp_path), "4K"], check=True,
@@ -32,11 +38,7 @@ def test_bundle_split_keeps_the_bytes_in_order(tmp_path):
 
 def test_bundle_split_into_ten_or_more_parts_checks_them_in_cut_order_not_folder_order(tmp_path):
     # b1 b10 b11 ... b2 is the folders' glob order; the parts must be checked (and joined) as part.00, part.01, ...
-    rng = np.random.default_rng()
-    halves = [rng.integers(0, 256, n, dtype=np.uint8).tobytes() for n in (int(rng.integers(7000, 9000)), int(rng.integers(4000, 6000)))]
-    for sub, name, data in (("p1", "part.00", halves[0]), ("p2", "part.01", halves[1])):
-        (tmp_path / sub).mkdir()
-        (tmp_path / sub / name).write_bytes(data)
+    halves = _bundle(tmp_path, (7000, 9000), (4000, 6000))
     res = subprocess.run(["bash", str(ROOT / "tools/gpu_bundle_split.sh"), str(tmp_path), "1K"],
                          capture_output=True, text=True, env={**os.environ, "LC_ALL": "C"})
     assert res.returncode == 0, res.stderr
