@@ -14,7 +14,7 @@ import warp as wp
 from .state import WorldState, body_pose
 
 __all__ = ["REASONS", "REASON_BITS", "Episode", "EpisodeStats", "Episodes", "TerminationParams", "advance_frames",
-           "clear_masked", "finish_episodes", "terminations"]
+           "clear_masked", "finish_episodes", "tally_clip_scores", "terminations"]
 
 REASONS = ("time_out", "dropped", "collision", "fallen", "tipped", "nan")
 """Why an episode ends, in bit order."""
@@ -177,6 +177,25 @@ def finish_episodes(
 
 
 @wp.kernel(enable_backward=False)
+def tally_clip_scores(
+    ep: Episodes,  # ``reset``: the worlds whose episode just ended; ``clip``: its clip (not yet redrawn)
+    stats: EpisodeStats,  # ``track``: those episodes' tracking scores (``finish_episodes``, just before)
+    # output
+    score_sum: wp.array[float],  # [clip_count] += each finished episode's tracking score
+    episode_count: wp.array[wp.int32],  # [clip_count] += 1 per finished episode
+):
+    """Add each just-finished episode's tracking score to its clip's tally (launch dim world_count):
+    what ``reset.clip_curriculum`` weighs the clips by. The host reads and zeroes the tallies once per
+    training iteration (``robotmover.curriculum.ClipCurriculum.update``)."""
+    world = wp.tid()
+    if not ep.reset[world]:
+        return
+    c = ep.clip[world]
+    wp.atomic_add(score_sum, c, stats.track[world])
+    wp.atomic_add(episode_count, c, 1)
+
+
+@wp.kernel(enable_backward=False)
 def clear_masked(
     mask: wp.array[wp.bool],
     no_contact_start: int,  # the no-contact counter's start (negative: a grace before the first contact)
@@ -235,6 +254,7 @@ class Episode:
         self.reason_count = z(len(REASONS) + 1, wp.int32)  # per reason, then all episodes
         self.nan_count = z(1, wp.int32)
         self.clip_length, self.params, self.dt, self.device, self.world_count = clip_length, params, dt, device, W
+        self.tally = None  # (score_sum, episode_count) [clip_count]: tally finished episodes per clip (a curriculum)
         # the robots whose fall ends an episode; None: the state's one robot (``WorldState.robot_root``)
         self.robot_roots = None if robot_roots is None else wp.array(
             np.asarray(robot_roots, dtype=np.int32), dtype=wp.int32, device=device)
@@ -254,6 +274,9 @@ class Episode:
         wp.launch(finish_episodes, dim=self.world_count, device=self.device, inputs=[
             self.ep, self.clip_length, self.params.max_episode_length, self.dt, episode_sums, track_sum],
             outputs=[self.stats])
+        if self.tally is not None:
+            wp.launch(tally_clip_scores, dim=self.world_count, device=self.device, inputs=[self.ep, self.stats],
+                      outputs=list(self.tally))
 
     def clear_stats(self):
         """Forget the last finished episodes' statistics (NaN until a world finishes again)."""

@@ -318,6 +318,13 @@ class ResetConfig:
     ``robotmover.demos.kinds`` names them (``forward``, ``sideways``, ``turn``, ``sideways+turn``, ...);
     '' (default): every clip once. RobotMover lost most on pure sideways clips (docs/results.md, "Nine
     minutes alone"); whether drawing them more often helps is not yet measured."""
+    clip_curriculum: float = 0.0
+    """Share of the reset's pool drawn by how badly each training clip is tracked (0: off, the static pool;
+    up to 1): once per training iteration each clip's running training tracking score is updated from its
+    finished episodes and that share of the pool is spread over the clips in proportion to
+    ``max(1 - score, 0.05)`` (times their ``clip_repeat`` count); the rest stays the static pool
+    (``robotmover.curriculum``). The issue's "curriculum on clip speed" in its adaptive form: the sideways
+    clips RobotMover tracks worst would be drawn more often without naming them. Not yet measured on a GPU."""
     ik_iterations: int = 30
     """Damped-least-squares iterations of the reset IK."""
     splay: float = 0.35
@@ -335,7 +342,8 @@ class ResetConfig:
                  clearance=between(0.0, 0.1),
                  splay=between(0.0, 0.5 * math.pi), grasp_spacing=_POS, grasp_margin=_NONNEG, reach=_POS, pos_noise=_NONNEG, yaw_noise=between(0.0, math.pi), height_noise=_NONNEG,
                  mass_scale=ordered_range(0.0), friction_scale=ordered_range(0.0),
-                 mass_constants=one_of("fast", "exact"), min_episode_s=_NONNEG, ik_iterations=at_least(1))
+                 mass_constants=one_of("fast", "exact"), min_episode_s=_NONNEG, ik_iterations=at_least(1),
+                 clip_curriculum=between(0.0, 1.0))
         self.clip_repeats()  # refuses a malformed value now, not at the env's build
 
     def clip_repeats(self) -> dict[str, int]:

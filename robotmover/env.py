@@ -70,6 +70,13 @@ class MoveEnv:
         self.bank = self._chain_bank(bank, cfg.chain)
         self.clip_count = len(self.bank.clip_start)
         self.clip_pool_ids = self._clip_pool(cfg)
+        self.clip_curriculum = None  # reset.clip_curriculum > 0: the pool follows the clips' training scores
+        if cfg.reset.clip_curriculum > 0:
+            from robotmover.curriculum import ClipCurriculum
+
+            self.clip_curriculum = ClipCurriculum(self.clip_pool_ids, self.clip_count, cfg.reset.clip_curriculum,
+                                                  self.wp_device)
+            self.clip_pool_ids = self.clip_curriculum.pool
         if R > 1:
             self._two_grasps()  # fails early for an object too small for two grasps
         self.open_start = cfg.reset.start == "open"
@@ -214,6 +221,8 @@ class MoveEnv:
         self.reference = self.references[0]  # the object's reference (the same in every robot's)
         self.episode = Episode(W, len(TERMS), self.reference.bank.clip_length, self._termination_params(), self.dt,
                                dev, robot_roots=None if R == 1 else [r.root_body for r in self.robots])
+        if self.clip_curriculum is not None:
+            self.episode.tally = (self.clip_curriculum.score_sum, self.clip_curriculum.episode_count)
         self.resets = self._make_resets()
         # each robot's per-world views: what the per-robot stages (reward, observation) read
         c, r = self.chain.chains, self.contact
@@ -655,6 +664,9 @@ class MoveEnv:
         self.resets.rng_counter.zero_()
         for a in (self.episode.nan_count, self.episode.reason_count):
             a.zero_()
+        if self.clip_curriculum is not None:
+            self.clip_curriculum.score_sum.zero_()
+            self.clip_curriculum.episode_count.zero_()
         self.physics.clear_counters()
         self.clear_episode_stats()
         self.reset()
@@ -776,6 +788,15 @@ class MoveEnv:
         q = self.state0.body_q.numpy().reshape(self.num_envs, self.index.body_count, 7)[:, self.index.object.body, 3:]
         up_z = 1.0 - 2.0 * (q[:, 0] ** 2 + q[:, 1] ** 2)  # z of the body's z axis
         return np.arccos(np.clip(up_z, -1.0, 1.0))
+
+    def update_clip_curriculum(self):
+        """``reset.clip_curriculum``: fold the episodes finished since the last call into each clip's score
+        and rewrite the reset's pool (a host read and write; the trainer calls it once per iteration).
+        Returns the new pool (clip ids), or None without a curriculum."""
+        if self.clip_curriculum is None:
+            return None
+        self.clip_pool_ids = self.clip_curriculum.update(self.resets.clip_pool, self._stream)
+        return self.clip_pool_ids
 
     def clear_episode_stats(self):
         """Forget the last finished episodes' statistics (NaN until a world finishes again)."""

@@ -395,6 +395,7 @@ class _Progress:
         self.scalars: dict[int, dict[str, float]] = {}
         self.done_through = start_it - 1
         self.nan_seen = 0
+        self._kinds = None  # each clip's kind, for the curriculum's per-kind shares (reset.clip_curriculum)
         first = env.diagnostics()
         self.ended_seen = {**first["terminations"], "episodes": first["episodes"]}
         self.steps_per_iter = env.num_envs * cfg.ppo.num_steps_per_env
@@ -417,6 +418,8 @@ class _Progress:
             return
         self.done_through = it
         diag = self.env.diagnostics()
+        if getattr(self.env, "clip_curriculum", None) is not None:
+            self._update_curriculum(it)
         nan_new = diag["nan_resets"] - self.nan_seen
         self.nan_seen = diag["nan_resets"]
         if self.main_rank:
@@ -433,6 +436,28 @@ class _Progress:
                 f"({share:.0%}) were reset by the NaN guard, above TrainConfig.nan_reset_share_max="
                 f"{self.cfg.nan_reset_share_max:g}; the policy or the physics diverged (check the reward weights and "
                 f"env.solver); the last checkpoint in {self.run.checkpoints} is from before this iteration")
+
+    def _update_curriculum(self, it: int) -> None:
+        """``reset.clip_curriculum``: the pool of the next iteration from this one's finished episodes;
+        the run folder's ``curriculum.json`` and TensorBoard's ``Curriculum/<kind>`` (pool share) show it."""
+        import json
+
+        from robotmover.demos.kinds import bank_kinds
+
+        self.env.update_clip_curriculum()
+        if not self.main_rank:
+            return
+        if self._kinds is None:
+            self._kinds = bank_kinds(self.env.bank)
+        summary = {"iteration": it, **self.env.clip_curriculum.summary(self._kinds)}
+        tmp = self.run.dir / "curriculum.json.tmp"
+        tmp.write_text(json.dumps(summary, indent=1))
+        tmp.replace(self.run.dir / "curriculum.json")
+        writer = self.runner.logger.writer if self.runner is not None else None
+        writer = getattr(writer, "tensorboard", writer)
+        if writer is not None:
+            for kind, v in summary["kinds"].items():
+                writer.add_scalar(f"Curriculum/{kind}", v["pool_share"], it)
 
     def _write_row(self, it: int, diag: dict, nan_new: int, eval_score: float) -> None:
         s = self.scalars.pop(it, {})
