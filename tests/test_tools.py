@@ -556,3 +556,50 @@ def test_clip_kinds_groups_each_episode_by_its_clips_target_velocity(tmp_path, c
         np.testing.assert_allclose(sub.chain_nodes[sub.clip_slice(k)], bank.chain_nodes[bank.clip_slice(j)], atol=1e-6)
     with pytest.raises(SystemExit, match="no 'no-such-kind' clip"):
         ck.main(["--demos", "chair-n8", "--subset", "no-such-kind", str(tmp_path / "x.npz")])
+
+
+def test_curriculum_probe_reports_each_kinds_static_and_curriculum_share(tmp_path, capsys):
+    """tools/curriculum_probe.py: episodes end (0.3-s episodes), every one is counted once under its
+    clip's kind, the static shares are the training split's, the pool shares sum to one, and a clip the
+    policy tracks clearly worse than the mean holds at least its static slots."""
+    import dataclasses
+
+    import torch
+    from train_helpers import tiny_config, write_checkpoint
+
+    from robotmover.config import TerminationConfig
+    from robotmover.demos.kinds import bank_kinds
+    from robotmover.env import MoveEnv
+
+    cp = _load("curriculum_probe")
+    cfg = tiny_config()
+    cfg = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, termination=TerminationConfig(episode_length_s=0.3)))
+    torch.manual_seed(0)
+    ckpt = write_checkpoint(tmp_path / "policy.pt", cfg)
+    out = tmp_path / "probe.json"
+    assert cp.main(["--checkpoint", str(ckpt), "--worlds", "4", "--steps", "24", "--update-every", "6",
+                    "--json", str(out)]) == 0
+    assert "static" in capsys.readouterr().out
+    r = json.loads(out.read_text())
+    env = MoveEnv(dataclasses.replace(cfg.env, num_envs=2))
+    try:
+        kinds = bank_kinds(env.bank)
+        train = env.bank.split("train")
+    finally:
+        env.close()
+    want = {}
+    for c in train:
+        want[kinds[c]] = want.get(kinds[c], 0) + 1 / len(train)
+    assert {k: v["static_share"] for k, v in r["kinds"].items()} == pytest.approx(want)
+    assert sum(v["pool_share"] for v in r["kinds"].values()) == pytest.approx(1.0)
+    assert r["episodes"] == sum(v["episodes"] for v in r["kinds"].values()) == sum(
+        c["episodes"] for c in r["clips"].values()) >= 4 * 3, "0.3-s episodes: at least 3 per world in 24 steps"
+    scored = [c for c in r["clips"].values() if c["score"] is not None]
+    mean_shortfall = np.mean([max(1 - c["score"], 0.05) for c in scored])
+    for c in scored:  # a clip tracked worse than the mean holds more slots than its static 8, one better fewer
+        short = max(1 - c["score"], 0.05)
+        if short > mean_shortfall * 1.2:
+            assert c["slots"] >= 8
+    for bad in ({"share": 0.0}, {"update_every": 0}, {"steps": 5, "update_every": 6}):
+        with pytest.raises(ValueError):
+            cp.probe(ckpt, worlds=2, **bad)
