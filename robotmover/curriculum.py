@@ -110,17 +110,22 @@ class ClipCurriculum:
         return self.pool
 
     def summary(self, kinds=None) -> dict:
-        """The running scores, episode counts and pool slots per clip (and per kind, given each clip's kind)."""
+        """The running scores, episode counts and pool slots per clip; given each clip's kind, also per
+        kind: its clips, those with a score, episodes, mean running score, static and pool share."""
         slots = np.bincount(self.pool, minlength=len(self.scores))
+        clips = np.flatnonzero(self.static_counts)
         out = {"share": self.share, "pool_size": int(self.size),
                "clips": {str(c): {"score": None if not np.isfinite(self.scores[c]) else float(self.scores[c]),
                                   "episodes": int(self.episodes[c]), "slots": int(slots[c])}
-                         for c in np.flatnonzero(self.static_counts)}}
+                         for c in clips}}
         if kinds is not None:
             per = {}
-            for c in np.flatnonzero(self.static_counts):
-                k = per.setdefault(kinds[c], {"static_share": 0.0, "pool_share": 0.0})
-                k["static_share"] += self.static_counts[c] / self.static_counts.sum()
-                k["pool_share"] += slots[c] / self.size
+            for kind in dict.fromkeys(kinds[c] for c in clips):  # first-seen order
+                of = np.array([c for c in clips if kinds[c] == kind])
+                scored = of[np.isfinite(self.scores[of])]
+                per[kind] = {"clips": len(of), "scored_clips": len(scored), "episodes": int(self.episodes[of].sum()),
+                             "mean_score": float(self.scores[scored].mean()) if len(scored) else None,
+                             "static_share": float(self.static_counts[of].sum() / self.static_counts.sum()),
+                             "pool_share": float(slots[of].sum() / self.size)}
             out["kinds"] = per
         return out

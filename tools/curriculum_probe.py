@@ -23,7 +23,6 @@ def probe(checkpoint, *, share: float = 0.5, worlds: int = 32, steps: int = 720,
           device: str = "cpu", seed: int = 2000, demos: str | None = None) -> dict:
     import dataclasses
 
-    import numpy as np
     import torch
 
     from robotmover.demos.kinds import bank_kinds
@@ -54,21 +53,9 @@ def probe(checkpoint, *, share: float = 0.5, worlds: int = 32, steps: int = 720,
         summary = cur.summary(kinds)
     finally:
         env.close()
-    per_kind = {}
-    for c, row in summary["clips"].items():
-        k = per_kind.setdefault(kinds[int(c)], {"clips": 0, "scored_clips": 0, "episodes": 0, "scores": []})
-        k["clips"] += 1
-        k["episodes"] += row["episodes"]
-        if row["score"] is not None:
-            k["scored_clips"] += 1
-            k["scores"].append(row["score"])
-    for kind, k in per_kind.items():
-        scores = k.pop("scores")
-        k["mean_score"] = float(np.mean(scores)) if scores else None
-        k.update(summary["kinds"][kind])
     return {"checkpoint": str(checkpoint), "method": base.method, "demos": demos or base.demos, "share": share,
             "worlds": worlds, "steps": steps, "update_every": update_every, "seed": seed,
-            "episodes": int(sum(k["episodes"] for k in per_kind.values())), "kinds": per_kind,
+            "episodes": int(sum(k["episodes"] for k in summary["kinds"].values())), "kinds": summary["kinds"],
             "clips": summary["clips"]}
 
 
