@@ -317,14 +317,17 @@ class ResetConfig:
     N times in the pool episodes start from (uniformly), e.g. ``sideways=3``. Kinds as
     ``robotmover.demos.kinds`` names them (``forward``, ``sideways``, ``turn``, ``sideways+turn``, ...);
     '' (default): every clip once. RobotMover lost most on pure sideways clips (docs/results.md, "Nine
-    minutes alone"); whether drawing them more often helps is not yet measured."""
+    minutes alone"); ``sideways=3`` did not raise their score (three seeds, H200: docs/results.md, "More
+    sideways episodes"), so it stays off."""
     clip_curriculum: float = 0.0
     """Share of the reset's pool drawn by how badly each training clip is tracked (0: off, the static pool;
     up to 1): once per training iteration each clip's running training tracking score is updated from its
     finished episodes and that share of the pool is spread over the clips in proportion to
     ``max(1 - score, 0.05)`` (times their ``clip_repeat`` count); the rest stays the static pool
     (``robotmover.curriculum``). The issue's "curriculum on clip speed" in its adaptive form: the sideways
-    clips RobotMover tracks worst would be drawn more often without naming them. Not yet measured on a GPU."""
+    clips RobotMover tracks worst are drawn more often without naming them. At 0.5 it drew them as
+    predicted and scored 0.04 lower held-out (one seed, H200: docs/results.md, "More sideways episodes"),
+    so it stays off."""
     ik_iterations: int = 30
     """Damped-least-squares iterations of the reset IK."""
     splay: float = 0.35
