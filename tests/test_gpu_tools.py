@@ -20,6 +20,20 @@ def _bundle(tmp_path, first: tuple[int, int], second: tuple[int, int]) -> list[b
     return halves
 
 
+def _checkout(tmp_path, tree: int) -> pathlib.Path:
+    """A git checkout whose tracked tree is ``tree`` bytes, holding a copy of tools/gpu_bundle_split.sh (the script
+    measures the tree of the checkout it lives in): the room tests then do not depend on this repository's size,
+    which grows with docs/results/ (and is slimmed for device calls by tools/device_tree.sh)."""
+    repo = tmp_path / "repo"
+    (repo / "tools").mkdir(parents=True)
+    script = repo / "tools" / "gpu_bundle_split.sh"
+    script.write_bytes((ROOT / "tools/gpu_bundle_split.sh").read_bytes())
+    (repo / "payload.bin").write_bytes(bytes(tree - script.stat().st_size))
+    subprocess.run(["git", "init", "-q", str(repo)], check=True)
+    subprocess.run(["git", "-C", str(repo), "add", "."], check=True)
+    return script
+
+
 def test_bundle_split_keeps_the_bytes_in_order(tmp_path):
     halves = _bundle(tmp_path, (5000, 9000), (3000, 6000))
     (tmp_path / "b9").mkdir()  # a stale part of an earlier split must not survive
@@ -73,41 +87,51 @@ def test_bundle_trim_drops_what_training_never_imports_and_keeps_the_rest(tmp_pa
 
 
 def test_bundle_split_warns_when_a_part_and_the_tree_pass_a_calls_64_mib(tmp_path):
-    files = subprocess.run(["git", "-C", str(ROOT), "ls-files", "-z"], capture_output=True, check=True).stdout
-    tree = sum((ROOT / f).stat().st_size for f in files.decode().split("\0") if f and (ROOT / f).exists())
+    tree = 55 * 1048576 + int(np.random.default_rng().integers(0, 1048576))
+    split = _checkout(tmp_path, tree)
     room = 64 * 1048576 - tree  # the largest part a call can carry beside the tree
     (tmp_path / "p1").mkdir()
     (tmp_path / "p2").mkdir()
     (tmp_path / "p1" / "part.00").write_bytes(bytes(room + 1))  # one part that does not fit ...
     (tmp_path / "p2" / "part.01").write_bytes(bytes(100))        # ... and a last one that does
-    res = subprocess.run(["bash", str(ROOT / "tools/gpu_bundle_split.sh"), str(tmp_path), str(room + 1)],
+    res = subprocess.run(["bash", str(split), str(tmp_path), str(room + 1)],
                          capture_output=True, text=True, env={**os.environ, "LC_ALL": "C"})
     assert res.returncode == 0, res.stderr
     warned = [line for line in res.stderr.splitlines() if line.startswith("warning:")]
     assert len(warned) == 1 and "b1/part.00" in warned[0]
     for f in tmp_path.glob("b*/part.*"):  # the room is exact: one byte less fits
         f.unlink()
-    res = subprocess.run(["bash", str(ROOT / "tools/gpu_bundle_split.sh"), str(tmp_path), str(room)],
+    res = subprocess.run(["bash", str(split), str(tmp_path), str(room)],
                          capture_output=True, text=True, env={**os.environ, "LC_ALL": "C"})
     assert res.returncode == 0 and "warning:" not in res.stderr, res.stderr
 
 
 def test_bundle_split_auto_cuts_the_fewest_equal_parts_that_fit_beside_the_tree(tmp_path):
-    files = subprocess.run(["git", "-C", str(ROOT), "ls-files", "-z"], capture_output=True, check=True).stdout
-    tree = sum((ROOT / f).stat().st_size for f in files.decode().split("\0") if f and (ROOT / f).exists())
-    room = 64 * 1048576 - tree - 5 * 1048576  # a part, the tree and a 5 MiB kernel cache in one call
     rng = np.random.default_rng()
+    tree = 50 * 1048576 + int(rng.integers(0, 1048576))
+    split = _checkout(tmp_path, tree)
+    room = 64 * 1048576 - tree - 5 * 1048576  # a part, the tree and a 5 MiB kernel cache in one call
     halves = [rng.integers(0, 256, room // 2, dtype=np.uint8).tobytes(), bytes(room // 2 + 1001)]  # one part too many
     for sub, name, data in (("p1", "part.00", halves[0]), ("p2", "part.01", halves[1])):
         (tmp_path / sub).mkdir()
         (tmp_path / sub / name).write_bytes(data)
-    res = subprocess.run(["bash", str(ROOT / "tools/gpu_bundle_split.sh"), str(tmp_path), "auto"],
+    res = subprocess.run(["bash", str(split), str(tmp_path), "auto"],
                          capture_output=True, text=True, env={**os.environ, "LC_ALL": "C"})
     assert res.returncode == 0 and "warning:" not in res.stderr, res.stderr
     parts = sorted(tmp_path.glob("b*/part.*"))
     sizes = [p.stat().st_size for p in parts]
     assert len(parts) == 2 and max(sizes) <= room and max(sizes) - min(sizes) <= 1
     assert b"".join(p.read_bytes() for p in parts) == halves[0] + halves[1]
+
+
+def test_bundle_split_auto_refuses_a_tree_that_leaves_no_room_and_names_the_slim_step(tmp_path):
+    # a full checkout with its reported runs (docs/results/) can leave less than a part's room in a 64 MiB call
+    split = _checkout(tmp_path, 58 * 1048576 + int(np.random.default_rng().integers(1, 1048576)))
+    _bundle(tmp_path, (3000, 5000), (3000, 5000))
+    res = subprocess.run(["bash", str(split), str(tmp_path), "auto"],
+                         capture_output=True, text=True, env={**os.environ, "LC_ALL": "C"})
+    assert res.returncode == 1 and "no room" in res.stderr and "tools/device_tree.sh slim" in res.stderr, res.stderr
+    assert not list(tmp_path.glob("b*/part.*"))
 
 
 def test_gpu_train_scores_packs_and_lists_only_this_calls_runs_and_returns_a_failed_runs_log(tmp_path):

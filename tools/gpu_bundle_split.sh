@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Cut the GPU bundle (../shared/tools/gpu-bundle .gpu-bundle writes p1/part.00 and p2/part.01) into parts
 # that each travel in one device call beside the tracked tree: a call carries at most 64 MiB in all,
-# the tracked tree is ~31 MiB (it grows with docs/results/) and the last call also carries the Warp kernel
+# the tracked tree is ~60 MiB in full (2026-12-24; it grows with docs/results/), 2.2 MiB after
+# `tools/device_tree.sh slim` (split after slimming), and the last call also carries the Warp kernel
 # cache (3.9 MiB as tools/warp_aot_cache.py builds it; 12.3 MiB as a device packs its own).
 #   tools/gpu_bundle_split.sh [.gpu-bundle] [45M]   ->  b1/part.00 b2/part.01 b3/part.02 (same bytes)
 #   TRIM=1 tools/gpu_bundle_split.sh .gpu-bundle auto  ->  the fewest equal parts that each fit a call beside the
@@ -35,7 +36,8 @@ fi
 if [[ $size == auto ]]; then  # the fewest calls: equal parts, each beside the tree and a 5 MiB kernel cache under 64 MiB
   [[ -n $root ]] || { echo "size auto needs the repository (run the script from its checkout)" >&2; exit 2; }
   total=$(cat "${src[@]}" | wc -c); room=$(( 64 * 1048576 - tree - 5 * 1048576 ))
-  (( room > 1048576 )) || { echo "the tracked tree leaves no room for a bundle part in a 64 MiB call" >&2; exit 1; }
+  (( room > 1048576 )) || { echo "the tracked tree ($(( tree / 1048576 )) MiB) leaves no room for a bundle part in a" \
+    "64 MiB call: run tools/device_tree.sh slim first (docs/results/ stays on disk, off the calls)" >&2; exit 1; }
   n=$(( (total + room - 1) / room )); size=$(( (total + n - 1) / n ))
   echo "auto: $n parts of $(( size / 1048576 )) MiB beside a $(( tree / 1048576 )) MiB tree"
 fi
