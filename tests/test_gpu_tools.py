@@ -131,7 +131,7 @@ def test_bundle_split_auto_refuses_a_tree_that_leaves_no_room_and_names_the_slim
     res = subprocess.run(["bash", str(split), str(tmp_path), "auto"],
                          capture_output=True, text=True, env={**os.environ, "LC_ALL": "C"})
     assert res.returncode == 1 and "no room" in res.stderr and "tools/device_tree.sh slim" in res.stderr, res.stderr
-    assert not list(tmp_path.glob("b*/part.*"))
+    assert not list(tmp_path.glob("b*/part.*")) and not list(tmp_path.glob(".split.*")), "nothing left behind"
 
 
 def test_gpu_train_scores_packs_and_lists_only_this_calls_runs_and_returns_a_failed_runs_log(tmp_path):

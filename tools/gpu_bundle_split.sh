@@ -23,6 +23,7 @@ if [[ -n $root ]]; then
 fi
 cd "$dir"
 tmp=$(mktemp -d .split.XXXX)
+trap 'rm -rf "$tmp"' EXIT  # a refused or failed split leaves no half-made (or 86 MiB trimmed) archive behind
 src=(p1/part.* p2/part.*)
 if [[ ${TRIM:-0} == 1 ]]; then
   mkdir "$tmp/site"
