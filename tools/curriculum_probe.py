@@ -16,7 +16,6 @@ exploration noise, so a training run's scores are lower; the ranking of the kind
 from __future__ import annotations
 
 import argparse
-import json
 
 
 def probe(checkpoint, *, share: float = 0.5, worlds: int = 32, steps: int = 720, update_every: int = 24,
@@ -79,8 +78,9 @@ def main(argv=None) -> int:
         score = "-" if k["mean_score"] is None else f"{k['mean_score']:.3f}"
         print(f"{kind:<24} {k['clips']:>5} {k['episodes']:>8} {score:>10} {k['static_share']:>7.3f} {k['pool_share']:>7.3f}")
     if a.json:
-        with open(a.json, "w") as f:
-            json.dump(out, f, indent=1)
+        from robotmover.files import write_json
+
+        write_json(a.json, out)
     return 0
 
 

@@ -440,9 +440,8 @@ class _Progress:
     def _update_curriculum(self, it: int) -> None:
         """``reset.clip_curriculum``: the pool of the next iteration from this one's finished episodes;
         the run folder's ``curriculum.json`` and TensorBoard's ``Curriculum/<kind>`` (pool share) show it."""
-        import json
-
         from robotmover.demos.kinds import bank_kinds
+        from robotmover.files import write_json
 
         self.env.update_clip_curriculum()
         if not self.main_rank:
@@ -450,9 +449,7 @@ class _Progress:
         if self._kinds is None:
             self._kinds = bank_kinds(self.env.bank)
         summary = {"iteration": it, **self.env.clip_curriculum.summary(self._kinds)}
-        tmp = self.run.dir / "curriculum.json.tmp"
-        tmp.write_text(json.dumps(summary, indent=1))
-        tmp.replace(self.run.dir / "curriculum.json")
+        write_json(self.run.dir / "curriculum.json", summary)
         writer = self.runner.logger.writer if self.runner is not None else None
         writer = getattr(writer, "tensorboard", writer)
         if writer is not None:
