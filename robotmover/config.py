@@ -162,7 +162,10 @@ class RewardConfig:
     method: str = "robotmover"
     """Which method is rewarded, a row of ``robotmover.methods.METHODS``: robotmover, rl, rl_ee, rl_ik, rl_ig."""
     method_weight: float = 1.0
-    """Weight of the active method's terms."""
+    """Weight of the active method's terms against the regularizers. Kept 1: RobotMover's chain factor
+    (~0.39-0.41) makes its regularizers weigh ~2.6x more than RL's, but 2.5-2.56, which restores RL's
+    ratio, measured no gain in either action (docs/results.md, "RL's regularizer ratio does not close
+    the gap")."""
     chain_weights: tuple[float, ...] = (0.6, 0.4, 0.3, 0.2, 0.1)
     """alpha_i of the chain segments, object side first (largest at i = 0, as the paper says)."""
     w_pos: float = 1.0
