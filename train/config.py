@@ -68,6 +68,10 @@ class PPOConfig:
     """Empirical observation normalizers inside actor and critic (folded into exported policies)."""
     save_interval: int = 50
     """Iterations between checkpoints."""
+    device_update: bool = False
+    """PPO's update without a host read per optimizer step (``train/ppo_device.py``: the adaptive rate
+    and the logged losses stay on the device, fused Adam on CUDA): the same update as rsl-rl's, meant to
+    make its time independent of the host's latency. Off until measured on a GPU (docs/measurements.md)."""
 
     def __post_init__(self):
         pos = at_least(0.0, strict=True)
@@ -163,7 +167,7 @@ def runner_config(ppo: PPOConfig | None = None, *, run_name: str = "") -> dict:
         "check_for_nan": False,
         "obs_groups": {"actor": ["policy"], "critic": ["critic"]},
         "algorithm": {
-            "class_name": "PPO",
+            "class_name": "robotmover.train.ppo_device:DevicePPO" if p.device_update else "PPO",
             "num_learning_epochs": p.num_learning_epochs,
             "num_mini_batches": p.num_mini_batches,
             "learning_rate": p.learning_rate,

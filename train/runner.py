@@ -272,12 +272,16 @@ class UpdateWatch:
         actor.update_normalization = self._on_update_end
 
     def _on_step(self, optimizer, args, kwargs) -> None:
-        self.lrs.append(float(optimizer.param_groups[0]["lr"]))
+        lr = optimizer.param_groups[0]["lr"]
+        # a device rate (ppo.device_update) is copied, not read: the update reads the device once, at its end
+        self.lrs.append(lr.detach().clone() if hasattr(lr, "detach") else float(lr))
 
     def _on_update_end(self, obs) -> None:
         import torch
 
         alg, actor = self.alg, self.alg.actor
+        if self.lrs and torch.is_tensor(self.lrs[0]):
+            self.lrs = torch.stack(self.lrs).double().tolist()
         self.lr_mean = float(np.mean(self.lrs)) if self.lrs else float("nan")
         self.last_lrs, self.lrs = self.lrs, []
         old = alg.storage.distribution_params

@@ -1,0 +1,180 @@
+"""`ppo.device_update`: DevicePPO's update is rsl-rl's update, with the host reads taken out.
+
+Both algorithms start from the same networks and optimizer and update on the same stored rollout
+(random observations, rewards and episode ends, fresh per test), with the same minibatch order; the
+adaptive rate is driven up, down and both ways within one update by the KL target.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+import torch
+
+rsl_rl = pytest.importorskip("rsl_rl")
+
+from rsl_rl.algorithms import PPO  # noqa: E402
+from rsl_rl.models import MLPModel  # noqa: E402
+from rsl_rl.storage import RolloutStorage  # noqa: E402
+from tensordict import TensorDict  # noqa: E402
+
+from robotmover.train.config import PPOConfig, runner_config  # noqa: E402
+from robotmover.train.ppo_device import DevicePPO  # noqa: E402
+from robotmover.train.runner import UpdateWatch  # noqa: E402
+
+N_ENVS, N_STEPS, N_OBS, N_CRITIC, N_ACT = 16, 6, 9, 11, 4
+
+
+def _obs(gen):
+    return TensorDict({"policy": torch.randn(N_ENVS, N_OBS, generator=gen) * 2.0,
+                       "critic": torch.randn(N_ENVS, N_CRITIC, generator=gen)}, batch_size=[N_ENVS])
+
+
+def _algorithm(cls, desired_kl, seed=0):
+    """An rsl-rl PPO (or DevicePPO) built as the trainer builds it, from runner_config."""
+    cfg = runner_config(PPOConfig(hidden_dims=(32, 16), desired_kl=desired_kl, num_mini_batches=2,
+                                  num_learning_epochs=3))
+    torch.manual_seed(seed)
+    obs = _obs(torch.Generator().manual_seed(99))
+    actor_cfg = {k: v for k, v in cfg["actor"].items() if k != "class_name"}
+    critic_cfg = {k: v for k, v in cfg["critic"].items() if k != "class_name"}
+    actor = MLPModel(obs, cfg["obs_groups"], "actor", N_ACT, **actor_cfg)
+    critic = MLPModel(obs, cfg["obs_groups"], "critic", 1, **critic_cfg)
+    storage = RolloutStorage("rl", N_ENVS, N_STEPS, obs, [N_ACT], "cpu")
+    alg_cfg = {k: v for k, v in cfg["algorithm"].items() if k != "class_name"}
+    return cls(actor, critic, storage, device="cpu", multi_gpu_cfg=None, **alg_cfg)
+
+
+def _fill(alg, seed):
+    """A rollout of random observations, rewards and episode ends into alg's storage."""
+    gen = torch.Generator().manual_seed(seed)
+    torch.manual_seed(seed)
+    for _ in range(N_STEPS):
+        obs = _obs(gen)
+        alg.act(obs)
+        rewards = torch.randn(N_ENVS, generator=gen)
+        dones = (torch.rand(N_ENVS, generator=gen) < 0.1).long()
+        alg.process_env_step(obs, rewards, dones, {"time_outs": (torch.rand(N_ENVS, generator=gen) < 0.05).float()})
+    alg.compute_returns(_obs(gen))
+
+
+def _pair(desired_kl, seed):
+    ref, dev = _algorithm(PPO, desired_kl), _algorithm(DevicePPO, desired_kl)
+    for a, b in zip(ref.actor.parameters(), dev.actor.parameters()):
+        assert torch.equal(a, b)
+    _fill(ref, seed)
+    dev.storage = copy.deepcopy(ref.storage)
+    return ref, dev
+
+
+def _update(alg, watch, seed):
+    torch.manual_seed(seed)  # the minibatch order (randperm)
+    out = alg.update()
+    return out, watch.take()
+
+
+def _params(alg):
+    return torch.cat([p.detach().flatten() for p in list(alg.actor.parameters()) + list(alg.critic.parameters())])
+
+
+@pytest.mark.parametrize("desired_kl", [1e-7, 0.01, 10.0], ids=["rate-falls", "rate-moves", "rate-rises"])
+def test_device_update_is_rsl_rl_update(desired_kl):
+    seed = int(np.random.SeedSequence().entropy % 2**31)
+    ref, dev = _pair(desired_kl, seed)
+    watch_ref, watch_dev = UpdateWatch(ref), UpdateWatch(dev)
+    for k in range(2):  # two updates: the second starts from Adam's moments and the moved rate
+        if k:
+            _fill(ref, seed + 1)
+            dev.storage = copy.deepcopy(ref.storage)
+            dev.actor.load_state_dict(ref.actor.state_dict())  # the normalizers, moved by the first update
+            dev.critic.load_state_dict(ref.critic.state_dict())
+        out_ref, w_ref = _update(ref, watch_ref, seed + 10 + k)
+        out_dev, w_dev = _update(dev, watch_dev, seed + 10 + k)
+        assert isinstance(dev.learning_rate, float)
+        np.testing.assert_allclose(w_dev["lrs"], w_ref["lrs"], rtol=1e-6)
+        np.testing.assert_allclose(dev.learning_rate, ref.learning_rate, rtol=1e-6)
+        for key in ("value", "surrogate", "entropy"):
+            np.testing.assert_allclose(out_dev[key], out_ref[key], rtol=1e-4, atol=1e-7)
+        torch.testing.assert_close(_params(dev), _params(ref), rtol=1e-4, atol=1e-6)
+        np.testing.assert_allclose(w_dev["kl"], w_ref["kl"], rtol=1e-3, atol=1e-9)
+    lrs = w_ref["lrs"]
+    if desired_kl == 1e-7:
+        assert lrs[-1] < lrs[0] and min(lrs) >= 1e-5 - 1e-12
+    elif desired_kl == 10.0:
+        assert lrs[-1] > lrs[0] and max(lrs) <= 1e-2 + 1e-9
+    assert not np.allclose(_params(ref).numpy(), _params(_algorithm(PPO, desired_kl)).numpy()), "the update moved"
+
+
+def test_device_update_checkpoints_are_rsl_rl_checkpoints():
+    """A DevicePPO checkpoint loads into rsl-rl's PPO and back, and both go on updating alike."""
+    seed = int(np.random.SeedSequence().entropy % 2**31)
+    ref, dev = _pair(0.01, seed)
+    _update(dev, UpdateWatch(dev), seed)
+    saved = dev.save()
+    groups = saved["optimizer_state_dict"]["param_groups"]
+    assert all(isinstance(g["lr"], float) and not g["fused"] for g in groups)
+    assert float(groups[0]["lr"]) == pytest.approx(dev.learning_rate)
+    plain, again = _algorithm(PPO, 0.01), _algorithm(DevicePPO, 0.01)
+    plain.load(copy.deepcopy(saved), None, True)
+    again.load(copy.deepcopy(saved), None, True)
+    assert torch.is_tensor(again.optimizer.param_groups[0]["lr"]) and again.learning_rate == plain.learning_rate
+    _fill(plain, seed + 1)
+    again.storage = copy.deepcopy(plain.storage)
+    out_plain, _ = _update(plain, UpdateWatch(plain), seed + 2)
+    out_again, _ = _update(again, UpdateWatch(again), seed + 2)
+    torch.testing.assert_close(_params(again), _params(plain), rtol=1e-4, atol=1e-6)
+    np.testing.assert_allclose(again.learning_rate, plain.learning_rate, rtol=1e-6)
+
+
+def test_device_update_is_chosen_by_the_config_and_refuses_another_optimizer():
+    assert runner_config(PPOConfig())["algorithm"]["class_name"] == "PPO"
+    assert runner_config(PPOConfig(device_update=True))["algorithm"]["class_name"] == "robotmover.train.ppo_device:DevicePPO"
+    from rsl_rl.utils import resolve_callable
+
+    assert resolve_callable("robotmover.train.ppo_device:DevicePPO") is DevicePPO
+    cfg = runner_config(PPOConfig(hidden_dims=(8,)))
+    obs = _obs(torch.Generator().manual_seed(1))
+    actor = MLPModel(obs, cfg["obs_groups"], "actor", N_ACT, **{k: v for k, v in cfg["actor"].items() if k != "class_name"})
+    critic = MLPModel(obs, cfg["obs_groups"], "critic", 1, **{k: v for k, v in cfg["critic"].items() if k != "class_name"})
+    with pytest.raises(ValueError, match="Adam"):
+        DevicePPO(actor, critic, RolloutStorage("rl", N_ENVS, N_STEPS, obs, [N_ACT], "cpu"), optimizer="sgd")
+
+
+def test_a_run_with_device_update_trains_logs_its_rates_and_resumes(tmp_path):
+    """The trainer's path: rsl-rl builds DevicePPO from the config, progress.csv logs the rates of its
+    optimizer steps, the checkpoint resumes."""
+    from robotmover.config import EnvConfig
+    from robotmover.train.checkpoint import load_checkpoint
+    from robotmover.train.config import TrainConfig
+    from robotmover.train.runner import train
+
+    ppo = PPOConfig(num_steps_per_env=4, hidden_dims=(32, 32), num_learning_epochs=2, num_mini_batches=2,
+                    save_interval=1, device_update=True)
+    cfg = TrainConfig(env=EnvConfig(num_envs=2, device="cpu"), ppo=ppo, iterations=2,
+                      run_dir=str(tmp_path / "run"), eval_clips=2, rollout_seconds=0.5)
+    run = train(cfg, log=lambda line: None, evaluate_at_end=False)
+    rows = run.read_progress()
+    assert [r["iteration"] for r in rows] == [0, 1]
+    assert all(np.isfinite(r["learning_rate_mean"]) and 1e-5 <= r["learning_rate"] <= 1e-2 for r in rows)
+    groups = load_checkpoint(run.latest)["alg"]["optimizer_state_dict"]["param_groups"]
+    assert isinstance(groups[0]["lr"], float) and groups[0]["lr"] == pytest.approx(rows[-1]["learning_rate"], rel=1e-6)
+    run = train(cfg.with_changes(iterations=3), resume=str(run.dir), log=lambda line: None, evaluate_at_end=False)
+    assert [r["iteration"] for r in run.read_progress()] == [0, 1, 2]
+
+
+def test_the_update_benchmark_runs_and_reports_both_updates(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    out = tmp_path / "bench.json"
+    subprocess.run([sys.executable, "tools/ppo_update_bench.py", "--device", "cpu", "--envs", "8", "--steps", "4",
+                    "--repeats", "1", "--json", str(out)], check=True, capture_output=True, text=True)
+    r = json.loads(out.read_text())
+    assert set(r["update_s"]) == {"rsl_rl", "device_update"} and r["optimizer_steps_per_update"] == 20
+    assert r["max_weight_difference_after_one_update"] < 1e-3 * max(r["max_weight_change_of_one_update"], 1e-9) + 1e-6
+    bad = subprocess.run([sys.executable, "tools/ppo_update_bench.py", "--device", "cpu", "--envs", "0"],
+                         capture_output=True, text=True)
+    assert bad.returncode == 2 and "--envs must be >= 1" in bad.stderr
