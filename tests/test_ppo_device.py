@@ -8,6 +8,7 @@ adaptive rate is driven up, down and both ways within one update by the KL targe
 from __future__ import annotations
 
 import copy
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -16,8 +17,6 @@ import torch
 rsl_rl = pytest.importorskip("rsl_rl")
 
 from rsl_rl.algorithms import PPO  # noqa: E402
-from rsl_rl.models import MLPModel  # noqa: E402
-from rsl_rl.storage import RolloutStorage  # noqa: E402
 from tensordict import TensorDict  # noqa: E402
 
 from robotmover.train.config import PPOConfig, runner_config  # noqa: E402
@@ -33,18 +32,16 @@ def _obs(gen):
 
 
 def _algorithm(cls, desired_kl, seed=0):
-    """An rsl-rl PPO (or DevicePPO) built as the trainer builds it, from runner_config."""
-    cfg = runner_config(PPOConfig(hidden_dims=(32, 16), desired_kl=desired_kl, num_mini_batches=2,
-                                  num_learning_epochs=3))
+    """rsl-rl's PPO (or DevicePPO), built as the trainer's runner builds it: ``construct_algorithm`` on the
+    ``runner_config`` of a ``PPOConfig``, whose ``device_update`` picks the class."""
+    ppo = PPOConfig(hidden_dims=(32, 16), desired_kl=desired_kl, num_mini_batches=2, num_learning_epochs=3,
+                    device_update=cls is DevicePPO)
+    cfg = {**runner_config(ppo), "num_steps_per_env": N_STEPS, "multi_gpu": None}
     torch.manual_seed(seed)
-    obs = _obs(torch.Generator().manual_seed(99))
-    actor_cfg = {k: v for k, v in cfg["actor"].items() if k != "class_name"}
-    critic_cfg = {k: v for k, v in cfg["critic"].items() if k != "class_name"}
-    actor = MLPModel(obs, cfg["obs_groups"], "actor", N_ACT, **actor_cfg)
-    critic = MLPModel(obs, cfg["obs_groups"], "critic", 1, **critic_cfg)
-    storage = RolloutStorage("rl", N_ENVS, N_STEPS, obs, [N_ACT], "cpu")
-    alg_cfg = {k: v for k, v in cfg["algorithm"].items() if k != "class_name"}
-    return cls(actor, critic, storage, device="cpu", multi_gpu_cfg=None, **alg_cfg)
+    alg = PPO.construct_algorithm(_obs(torch.Generator().manual_seed(99)),
+                                  SimpleNamespace(num_envs=N_ENVS, num_actions=N_ACT), cfg, "cpu")
+    assert type(alg) is cls
+    return alg
 
 
 def _fill(alg, seed):
@@ -134,12 +131,11 @@ def test_device_update_is_chosen_by_the_config_and_refuses_another_optimizer():
     from rsl_rl.utils import resolve_callable
 
     assert resolve_callable("robotmover.train.ppo_device:DevicePPO") is DevicePPO
-    cfg = runner_config(PPOConfig(hidden_dims=(8,)))
-    obs = _obs(torch.Generator().manual_seed(1))
-    actor = MLPModel(obs, cfg["obs_groups"], "actor", N_ACT, **{k: v for k, v in cfg["actor"].items() if k != "class_name"})
-    critic = MLPModel(obs, cfg["obs_groups"], "critic", 1, **{k: v for k, v in cfg["critic"].items() if k != "class_name"})
+    cfg = {**runner_config(PPOConfig(hidden_dims=(8,), device_update=True)), "multi_gpu": None}
+    cfg["algorithm"]["optimizer"] = "sgd"
     with pytest.raises(ValueError, match="Adam"):
-        DevicePPO(actor, critic, RolloutStorage("rl", N_ENVS, N_STEPS, obs, [N_ACT], "cpu"), optimizer="sgd")
+        PPO.construct_algorithm(_obs(torch.Generator().manual_seed(1)),
+                                SimpleNamespace(num_envs=N_ENVS, num_actions=N_ACT), cfg, "cpu")
 
 
 def test_a_run_with_device_update_trains_logs_its_rates_and_resumes(tmp_path):

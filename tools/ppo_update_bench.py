@@ -15,12 +15,15 @@ Adam; on the CPU both are the single-tensor Adam).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import copy
+import io
 import json
 import pathlib
 import statistics
 import sys
 import time
+from types import SimpleNamespace
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent))
 
@@ -44,8 +47,6 @@ def main(argv=None) -> int:
 
     import torch
     from rsl_rl.algorithms import PPO
-    from rsl_rl.models import MLPModel
-    from rsl_rl.storage import RolloutStorage
     from tensordict import TensorDict
 
     from robotmover.train.config import PPOConfig, runner_config
@@ -54,7 +55,6 @@ def main(argv=None) -> int:
     dev = torch.device(a.device)
     if dev.type == "cuda" and not torch.cuda.is_available():
         ap.error(f"--device {a.device}: no CUDA device here (use --device cpu)")
-    cfg = runner_config(PPOConfig(num_mini_batches=a.mini_batches, num_learning_epochs=a.epochs))
     gen = torch.Generator(device=dev).manual_seed(0)
 
     def obs():
@@ -62,14 +62,14 @@ def main(argv=None) -> int:
                            "critic": torch.randn(a.envs, a.critic_obs, device=dev, generator=gen)},
                           batch_size=[a.envs], device=dev)
 
-    def build(cls):
+    def build(device_update):
+        """As the trainer's runner builds it: construct_algorithm on the runner_config (which picks the class)."""
+        ppo = PPOConfig(num_mini_batches=a.mini_batches, num_learning_epochs=a.epochs, num_steps_per_env=a.steps,
+                        device_update=device_update)
         torch.manual_seed(0)
-        o = obs()
-        strip = lambda c: {k: v for k, v in c.items() if k != "class_name"}  # noqa: E731
-        actor = MLPModel(o, cfg["obs_groups"], "actor", a.actions, **strip(cfg["actor"])).to(dev)
-        critic = MLPModel(o, cfg["obs_groups"], "critic", 1, **strip(cfg["critic"])).to(dev)
-        storage = RolloutStorage("rl", a.envs, a.steps, o, [a.actions], str(dev))
-        return cls(actor, critic, storage, device=str(dev), multi_gpu_cfg=None, **strip(cfg["algorithm"]))
+        with contextlib.redirect_stdout(io.StringIO()):  # it prints both networks
+            return PPO.construct_algorithm(obs(), SimpleNamespace(num_envs=a.envs, num_actions=a.actions),
+                                           {**runner_config(ppo), "multi_gpu": None}, str(dev))
 
     def fill(alg):
         with torch.inference_mode():
@@ -88,7 +88,9 @@ def main(argv=None) -> int:
     def params(alg):
         return torch.cat([p.detach().flatten() for p in list(alg.actor.parameters()) + list(alg.critic.parameters())])
 
-    ref, new = build(PPO), build(DevicePPO)
+    ref, new = build(False), build(True)
+    assert isinstance(new, DevicePPO) and not isinstance(ref, DevicePPO)
+    p_start = params(ref)
     rollout = fill(ref)
     # one update of each from the same state: how far apart they end
     ref.storage, new.storage = copy.deepcopy(rollout), copy.deepcopy(rollout)
@@ -98,7 +100,7 @@ def main(argv=None) -> int:
     new.update()
     p_ref, p_new = params(ref), params(new)
     diff = float((p_new - p_ref).abs().max())
-    moved = float((p_ref - params(build(PPO))).abs().max())
+    moved = float((p_ref - p_start).abs().max())
     lr_ref, lr_new = float(ref.learning_rate), float(new.learning_rate)
 
     times = {}

@@ -25,8 +25,6 @@ plain form, so a checkpoint of either update resumes with either.
 
 from __future__ import annotations
 
-import copy
-
 import torch
 from rsl_rl.algorithms import PPO
 from torch import nn
@@ -69,14 +67,13 @@ class DevicePPO(PPO):
     def save(self) -> dict:
         saved = super().save()
         if self.covered:  # rsl-rl's plain form: a float rate, no fused flag, the step counts on the host
-            opt = copy.deepcopy(saved["optimizer_state_dict"])
-            for group in opt["param_groups"]:
-                group["lr"] = float(group["lr"])
-                group["fused"], group["foreach"], group["capturable"] = None, None, False
-            for state in opt["state"].values():
-                if "step" in state:
-                    state["step"] = state["step"].detach().to("cpu", torch.float32)
-            saved["optimizer_state_dict"] = opt
+            # new dicts around the live moment tensors (state_dict() copies the groups, not the state)
+            opt = saved["optimizer_state_dict"]
+            groups = [{**g, "lr": float(g["lr"]), "fused": None, "foreach": None, "capturable": False}
+                      for g in opt["param_groups"]]
+            state = {k: {**v, "step": v["step"].detach().to("cpu", torch.float32)} if "step" in v else v
+                     for k, v in opt["state"].items()}
+            saved["optimizer_state_dict"] = {**opt, "param_groups": groups, "state": state}
         return saved
 
     def load(self, loaded_dict: dict, load_cfg: dict | None, strict: bool) -> bool:

@@ -272,9 +272,11 @@ class UpdateWatch:
         actor.update_normalization = self._on_update_end
 
     def _on_step(self, optimizer, args, kwargs) -> None:
+        import torch
+
         lr = optimizer.param_groups[0]["lr"]
         # a device rate (ppo.device_update) is copied, not read: the update reads the device once, at its end
-        self.lrs.append(lr.detach().clone() if hasattr(lr, "detach") else float(lr))
+        self.lrs.append(lr.detach().clone() if torch.is_tensor(lr) else float(lr))
 
     def _on_update_end(self, obs) -> None:
         import torch
