@@ -129,6 +129,13 @@ def test_reward_probe_reweights_the_terms_as_the_env_pays_them(tmp_path):
     assert one["scales"]["3.0"]["terms"] != r["scales"]["3.0"]["terms"]
     with pytest.raises(ValueError, match="base columns are vx, vy"):
         _load("reward_probe").scale_probe(ckpt, (1.0,), clips=2, columns=("vq",))
+    # exploration noise: other episodes than without it, the same draws on a rerun
+    noisy = _load("reward_probe").scale_probe(ckpt, (1.0,), clips=2, methods=("robotmover",), noise=0.5)
+    assert noisy["noise"] == 0.5 and noisy["scales"]["1.0"]["terms"] != r["scales"]["1.0"]["terms"]
+    again = _load("reward_probe").scale_probe(ckpt, (1.0,), clips=2, methods=("robotmover",), noise=0.5)
+    assert again["scales"]["1.0"]["terms"] == noisy["scales"]["1.0"]["terms"]
+    with pytest.raises(ValueError, match="noise is an action standard deviation"):
+        _load("reward_probe").scale_probe(ckpt, (1.0,), clips=2, noise=-0.1)
 
 
 def test_solver_sweep_applies_each_setting_and_reports_the_physics_checks(tmp_path):

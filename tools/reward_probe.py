@@ -5,6 +5,7 @@
     python tools/reward_probe.py --object table --agents scripted,zero --steps 200
     python tools/reward_probe.py --set reward.chain_weights=0.6,0.4,0.3,0.2,0.1 --json out.json
     python tools/reward_probe.py --checkpoint RUN/policy.pt --base-scales 1,1.25,1.5   # a policy, base sped up
+    python tools/reward_probe.py --checkpoint RUN/policy.pt --base-scales 1 --noise 0.3   # under exploration noise
 
 Plays the full-knowledge scripted tracker and the zero agent (``robotmover.agents``) on the held-out
 clips and prints, per agent, the mean per-step terms: ``track`` = exp(-err_obj) (RL's reward),
@@ -19,7 +20,10 @@ each method's per-step reward on the same steps (RobotMover's, RL's: their weigh
 ``RewardConfig.term_weights``) beside the tracking term: whether driving faster than the policy
 does would raise the reward it was trained on, or only the score. It also reports the imitation
 gate: the share of live steps without gripper contact (which pay imitation 0), the gate's flips per
-episode, and each task term's per-step coefficient of variation (std / mean).
+episode, and each task term's per-step coefficient of variation (std / mean). ``--noise STD`` adds
+Gaussian noise of that standard deviation to every action column (in the policy's units, before the
+env's clip and scale; seeded), as PPO's rollouts do (rsl-rl's initial ``action_std`` is 0.3 here): what
+exploration does to the grasp, and so to the imitation gate, that the noiseless policy does not show.
 """
 
 from __future__ import annotations
@@ -76,14 +80,16 @@ BASE_COLUMNS = ("vx", "vy", "vz", "wx", "wy", "wz")
 
 
 def scale_probe(checkpoint, scales=(1.0, 1.25, 1.5), *, clips: int = 10, device: str = "cpu",
-                seed: int = 1000, methods=("robotmover", "rl"), columns=BASE_COLUMNS) -> dict:
+                seed: int = 1000, methods=("robotmover", "rl"), columns=BASE_COLUMNS, noise: float = 0.0) -> dict:
     """Play ``checkpoint``'s SD policy on the ``clips`` first held-out clips with its base actions (the
     ``columns`` of BASE_COLUMNS named; default all six) x each of ``scales``; per scale the mean per-step
     reward terms over each world's first episode, each method's weighted reward on those steps, and how
-    the episodes ended."""
+    the episodes ended. ``noise`` > 0: Gaussian noise of that std on every action column after the
+    scaling (the same draws at every scale: the generator restarts from ``seed``)."""
     import dataclasses
 
     import numpy as np
+    import torch
 
     from robotmover.env import MoveEnv
     from robotmover.kernels.episode import REASON_BITS
@@ -94,6 +100,8 @@ def scale_probe(checkpoint, scales=(1.0, 1.25, 1.5), *, clips: int = 10, device:
     unknown = [c for c in columns if c not in BASE_COLUMNS]
     if unknown or not columns:
         raise ValueError(f"base columns are {', '.join(BASE_COLUMNS)}; got {', '.join(unknown) or 'none'}")
+    if not noise >= 0.0:
+        raise ValueError(f"noise is an action standard deviation >= 0; got {noise}")
     idx = [BASE_COLUMNS.index(c) for c in columns]
     data = load_checkpoint(checkpoint)
     cfg = env_config_of(data, num_envs=clips, seed=seed, device=device)
@@ -102,14 +110,18 @@ def scale_probe(checkpoint, scales=(1.0, 1.25, 1.5), *, clips: int = 10, device:
     weights = {m: dataclasses.replace(cfg.reward, method=m, method_weight=1.0).term_weights() for m in methods}
     env = MoveEnv(cfg)
     out = {"checkpoint": str(checkpoint), "trained_method": cfg.method, "clips": clips,
-           "columns": list(columns), "scales": {}}
+           "columns": list(columns), "noise": float(noise), "scales": {}}
     try:
         actor = policy_for(env, data)
         clip_ids = eval_clips(env.bank, clips)
         for k in scales:
-            def scaled(obs, k=k):
+            gen = torch.Generator(device="cpu").manual_seed(seed)
+
+            def scaled(obs, k=k, gen=gen):
                 a = actor(obs).clone()
                 a[:, idx] *= k  # the chosen base twist columns of the SD action
+                if noise > 0.0:
+                    a += noise * torch.randn(a.shape, generator=gen).to(a.device)
                 return a
 
             reason = np.zeros(clips, dtype=np.int64)
@@ -156,6 +168,8 @@ def main(argv=None) -> int:
     p.add_argument("--checkpoint", default=None, help="play this SD policy instead of the agents")
     p.add_argument("--base-scales", default="1,1.25,1.5", help="with --checkpoint: factors on its base actions")
     p.add_argument("--clips", type=int, default=10, help="with --checkpoint: held-out clips (one world each)")
+    p.add_argument("--noise", type=float, default=0.0,
+                   help="with --checkpoint: Gaussian noise of this std on every action (PPO's exploration)")
     p.add_argument("--base-columns", default=",".join(BASE_COLUMNS),
                    help=f"with --checkpoint: which base columns the factors scale ({','.join(BASE_COLUMNS)})")
     a = p.parse_args(argv)
@@ -164,12 +178,12 @@ def main(argv=None) -> int:
         if not scales or any(not (x >= 0) for x in scales):
             p.error("--base-scales takes non-negative factors, e.g. 1,1.25,1.5")
         try:
-            res = scale_probe(a.checkpoint, scales, clips=a.clips, device=a.device,
+            res = scale_probe(a.checkpoint, scales, clips=a.clips, device=a.device, noise=a.noise,
                               columns=tuple(c.strip() for c in a.base_columns.split(",") if c.strip()))
         except ValueError as exc:
             p.error(str(exc))
         print(f"{res['checkpoint']} (trained: {res['trained_method']}), {res['clips']} held-out clips, "
-              f"base columns scaled: {','.join(res['columns'])}")
+              f"base columns scaled: {','.join(res['columns'])}, action noise std {res['noise']:g}")
         print(f"{'base x':>6} {'track':>7} {'imitation':>9} {'regularizers':>12} {'RM reward':>10} {'RL reward':>10} "
               f"{'no contact':>10} {'gate flips':>10} {'cv track':>8} {'cv imit.':>8}  ended")
         for k, r in res["scales"].items():
