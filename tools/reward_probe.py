@@ -23,7 +23,8 @@ gate: the share of live steps without gripper contact (which pay imitation 0), t
 episode, and each task term's per-step coefficient of variation (std / mean). ``--noise STD`` adds
 Gaussian noise of that standard deviation to every action column (in the policy's units, before the
 env's clip and scale; seeded), as PPO's rollouts do (rsl-rl's initial ``action_std`` is 0.3 here): what
-exploration does to the grasp, and so to the imitation gate, that the noiseless policy does not show.
+exploration does to the grasp, and so to the imitation gate, that the noiseless policy does not show
+(``tools/noise_probe.py`` does the same for a zero-mean policy, PPO's first iteration).
 """
 
 from __future__ import annotations
