@@ -128,6 +128,28 @@ def test_scripted_drag_moves_the_chair_and_reward_follows_contact():
     _release(env, expect="released")
 
 
+def test_gated_rl_is_robotmover_without_its_chain():
+    """``reward.gate_baselines=true`` with the chain weights at zero: RL's track term and RobotMover's
+    imitation term are the same number on every step, in contact, sliding or released (the chain needs
+    a contact, the gate the gripper's): RL with the gate is RobotMover without its chain at
+    ``method_weight=1`` (docs/results.md, "The baselines at three seeds")."""
+    env = MoveEnv(override(EnvConfig(num_envs=2, device="cpu", mode="sd", action=OPENABLE),
+                           ["reward.gate_baselines=true", "reward.chain_weights=0,0,0,0,0"]))
+    gen = torch.Generator().manual_seed(11)
+    release = _zero(env)
+    release[:, 12] = -1.0  # gripper open
+    release[:, 7] = -1.0  # sh1: lift the arm
+    seen = set()
+    for k in range(30):
+        act = torch.rand(env.num_envs, env.num_actions, generator=gen) * 0.6 - 0.3 if k < 10 else release
+        _, _, done, _ = env.step(act)
+        snap = env.snapshot()
+        t = snap["terms"]
+        np.testing.assert_allclose(t[:, TERMS.index("imitation")], t[:, TERMS.index("track")], rtol=1e-6, atol=0)
+        seen |= set(snap["gripper_contact"].tolist())
+    assert seen == {0, 1}, "the steps must include contact and its loss"
+
+
 def _release(env, expect):
     """Open the gripper and lift the arm; the imitation reward is zero whenever contact is gone."""
     release = _zero(env)
