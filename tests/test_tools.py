@@ -121,6 +121,8 @@ def test_reward_probe_reweights_the_terms_as_the_env_pays_them(tmp_path):
         assert abs(s["reward"]["robotmover"] - s["env_reward"]) < 1e-5 * max(1.0, abs(s["env_reward"]))
         assert s["reward"]["rl"] != s["reward"]["robotmover"]
         assert 0.0 <= s["contact_lost_share"] <= 1.0 and s["gate_flips_per_episode"] >= 0.0
+        lr = s["contact_loss_runs"]
+        assert lr["count"] >= 0 and 0.0 <= lr["short_share"] <= 1.0 and 0.0 <= lr["drop_length_share"] <= 1.0
         assert s["cv"]["track"] >= 0.0 and s["cv"]["imitation"] >= 0.0
     # one column scaled: x1 plays the same episodes as all columns at x1; an unknown column is refused
     one = _load("reward_probe").scale_probe(ckpt, (1.0, 3.0), clips=2, methods=("robotmover",), columns=("vy",))
@@ -136,6 +138,21 @@ def test_reward_probe_reweights_the_terms_as_the_env_pays_them(tmp_path):
     assert again["scales"]["1.0"]["terms"] == noisy["scales"]["1.0"]["terms"]
     with pytest.raises(ValueError, match="noise is an action standard deviation"):
         _load("reward_probe").scale_probe(ckpt, (1.0,), clips=2, noise=-0.1)
+
+
+def test_reward_probe_counts_the_runs_of_lost_contact():
+    """tools/reward_probe.py: runs of steps without gripper contact, per world, NaN (after the episode)
+    neither contact nor loss."""
+    import numpy as np
+
+    nan = np.nan
+    contact = np.array([[1, 0], [0, 0], [1, 0], [0, 1], [0, nan], [0, nan], [nan, nan]], dtype=float)
+    r = _load("reward_probe")._loss_runs(contact, drop_steps=3)
+    # world 0: runs 1 and 3; world 1: a run of 3 -> 3 runs, 7 lost steps
+    assert r["count"] == 3 and r["median_steps"] == 3.0
+    assert r["short_share"] == pytest.approx(1 / 7) and r["drop_length_share"] == pytest.approx(6 / 7)
+    none = _load("reward_probe")._loss_runs(np.ones((4, 2)), drop_steps=3)
+    assert none == {"count": 0, "median_steps": 0.0, "short_share": 0.0, "drop_length_share": 0.0}
 
 
 def test_solver_sweep_applies_each_setting_and_reports_the_physics_checks(tmp_path):

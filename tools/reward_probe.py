@@ -76,6 +76,31 @@ def probe(obj: str = "chair", agents=("scripted", "zero"), *, worlds: int = 6, s
     return out
 
 
+def _loss_runs(contact, drop_steps: int) -> dict:
+    """Runs of consecutive live steps without gripper contact in ``contact`` [T, W] (1 / 0, NaN after a
+    world's episode): how many, their median length [steps], and the share of the lost steps that were
+    in runs of 1-2 steps (a flicker or a slip the grasp recovers from at once) and in runs of
+    ``drop_steps`` or more (the ones that end an episode as dropped)."""
+    import numpy as np
+
+    runs = []
+    for w in range(contact.shape[1]):
+        n = 0
+        for c in contact[:, w]:
+            if c == 0:  # NaN (after the episode) is neither contact nor a loss
+                n += 1
+            elif n:
+                runs.append(n)
+                n = 0
+        if n:
+            runs.append(n)
+    runs = np.asarray(runs, dtype=np.int64)
+    lost = max(int(runs.sum()), 1)
+    return {"count": int(runs.size), "median_steps": float(np.median(runs)) if runs.size else 0.0,
+            "short_share": float(runs[runs <= 2].sum() / lost),
+            "drop_length_share": float(runs[runs >= drop_steps].sum() / lost)}
+
+
 BASE_COLUMNS = ("vx", "vy", "vz", "wx", "wy", "wz")
 """The SD action's base columns, in order (with base_frame='object', vx, vy and wz are the object's twist)."""
 
@@ -110,6 +135,7 @@ def scale_probe(checkpoint, scales=(1.0, 1.25, 1.5), *, clips: int = 10, device:
         raise ValueError(f"--base-scales scales the SD base columns; this policy was trained in {cfg.mode!r}")
     weights = {m: dataclasses.replace(cfg.reward, method=m, method_weight=1.0).term_weights() for m in methods}
     env = MoveEnv(cfg)
+    drop_steps = int(round(cfg.termination.drop_time / env.dt))
     out = {"checkpoint": str(checkpoint), "trained_method": cfg.method, "clips": clips,
            "columns": list(columns), "noise": float(noise), "scales": {}}
     try:
@@ -126,12 +152,16 @@ def scale_probe(checkpoint, scales=(1.0, 1.25, 1.5), *, clips: int = 10, device:
                 return a
 
             reason = np.zeros(clips, dtype=np.int64)
-            terms, rewards, contact = [], [], []
+            terms, rewards, contact, sensed = [], [], [], []
             for _, d, live in first_episodes(env, scaled, clip_ids, desc=f"base x{k:g}"):
                 t = env.rewards.terms.numpy().astype(np.float64)
                 terms.append(np.where(live[:, None], t, np.nan))
                 rewards.append(np.where(live, env.rewards.reward.numpy().astype(np.float64), np.nan))
                 contact.append(np.where(live, env.gripper_contact.numpy() > 0, np.nan))
+                # the step's sensed gripper force: the contact flag above is reset to 1 on the step whose
+                # drop ends the episode, the force keeps what the step measured
+                force = env.contact.sums.gripper_force.numpy()[:, 0]
+                sensed.append(np.where(live, force > cfg.reward.force_min, np.nan))
                 new = d & live
                 reason[new] = env.episode.ep.reason.numpy()[new]
             terms = np.asarray(terms)  # [T, W, terms], NaN after a world's first episode
@@ -147,6 +177,8 @@ def scale_probe(checkpoint, scales=(1.0, 1.25, 1.5), *, clips: int = 10, device:
                 # the imitation term's gate: steps without gripper contact pay it 0, whatever the tracking
                 "contact_lost_share": float(1.0 - np.nanmean(contact)),
                 "gate_flips_per_episode": float(flips.mean()),
+                # how long each loss of contact lasted: a slip the policy recovers from, or a drop
+                "contact_loss_runs": _loss_runs(np.asarray(sensed), drop_steps),
                 # per-step noise of each task term (std / mean over every live world-step): the chain factor
                 # and the gate add to imitation's what track does not have
                 "cv": {name: float(np.nanstd(terms[..., TERMS.index(name)]) / max(mean[name], 1e-12))
@@ -186,14 +218,17 @@ def main(argv=None) -> int:
         print(f"{res['checkpoint']} (trained: {res['trained_method']}), {res['clips']} held-out clips, "
               f"base columns scaled: {','.join(res['columns'])}, action noise std {res['noise']:g}")
         print(f"{'base x':>6} {'track':>7} {'imitation':>9} {'regularizers':>12} {'RM reward':>10} {'RL reward':>10} "
-              f"{'no contact':>10} {'gate flips':>10} {'cv track':>8} {'cv imit.':>8}  ended")
+              f"{'no contact':>10} {'gate flips':>10} {'cv track':>8} {'cv imit.':>8}  losses (runs, median, "
+              f"<=2 steps, drop-long)  ended")
         for k, r in res["scales"].items():
             t = r["terms"]
             reg = r["reward"]["robotmover"] - t["imitation"]  # the regularizers: the same in every method
             ends = {n: c for n, c in r["ended_by"].items() if c}
+            lr = r["contact_loss_runs"]
             print(f"{float(k):6.2f} {t['track']:7.3f} {t['imitation']:9.3f} {reg:12.4f} "
                   f"{r['reward']['robotmover']:10.4f} {r['reward']['rl']:10.4f} {r['contact_lost_share']:10.1%} "
-                  f"{r['gate_flips_per_episode']:10.1f} {r['cv']['track']:8.3f} {r['cv']['imitation']:8.3f}  {ends}")
+                  f"{r['gate_flips_per_episode']:10.1f} {r['cv']['track']:8.3f} {r['cv']['imitation']:8.3f}  "
+                  f"{lr['count']}, {lr['median_steps']:g}, {lr['short_share']:.0%}, {lr['drop_length_share']:.0%}  {ends}")
         if a.json:
             with open(a.json, "w") as f:
                 json.dump(res, f, indent=1)
