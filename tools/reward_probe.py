@@ -110,8 +110,9 @@ def scale_probe(checkpoint, scales=(1.0, 1.25, 1.5), *, clips: int = 10, device:
     """Play ``checkpoint``'s SD policy on the ``clips`` first held-out clips with its base actions (the
     ``columns`` of BASE_COLUMNS named; default all six) x each of ``scales``; per scale the mean per-step
     reward terms over each world's first episode, each method's weighted reward on those steps, and how
-    the episodes ended. ``noise`` > 0: Gaussian noise of that std on every action column after the
-    scaling (the same draws at every scale: the generator restarts from ``seed``)."""
+    the episodes ended. ``noise`` > 0: Gaussian noise of that std on every action column, added after
+    the base factor and before the env's clip and scale (the same draws at every factor: the generator
+    restarts from ``seed``)."""
     import dataclasses
 
     import numpy as np
