@@ -36,6 +36,7 @@ class Episodes:
     frame: wp.array[wp.int32]  # [world_count] reference frame index
     length: wp.array[wp.int32]  # [world_count] control steps so far
     no_contact_steps: wp.array[wp.int32]  # [world_count] steps without gripper contact in a row
+    lost_steps: wp.array[wp.int32]  # [world_count] steps without gripper contact this episode, in all
     done: wp.array[float]  # [world_count] 1.0: the episode ended this step
     time_out: wp.array[float]  # [world_count] 1.0: it ended by time (bootstrap the value)
     reason: wp.array[wp.int32]  # [world_count] REASON_BITS of this step
@@ -49,6 +50,7 @@ class EpisodeStats:
     sums: wp.array2d[float]  # [world_count, term_count] per second of the episode
     track: wp.array[float]  # [world_count] its tracking score (the paper's: over its full horizon)
     track_alive: wp.array[float]  # [world_count] its mean per-step score while it lasted
+    contact_lost: wp.array[float]  # [world_count] share of its steps without gripper contact (the imitation gate shut)
     length: wp.array[float]  # [world_count] its length [steps]
     horizon: wp.array[float]  # [world_count] the steps it could have lasted [steps]
 
@@ -120,6 +122,7 @@ def terminations(
             ep.no_contact_steps[world] = 0
         else:
             ep.no_contact_steps[world] = ep.no_contact_steps[world] + 1
+            ep.lost_steps[world] = ep.lost_steps[world] + 1
         if ep.no_contact_steps[world] >= params.drop_steps:
             bits = _end(bits, _DROPPED, reason_count)
         if params.end_on_collision != 0 and collision_force[world] > params.collision_force_max:
@@ -172,6 +175,7 @@ def finish_episodes(
         stats.sums[world, k] = episode_sums[world, k] / (float(n) * dt)
     stats.track[world] = track_sum[world] / float(horizon)
     stats.track_alive[world] = track_sum[world] / float(n)
+    stats.contact_lost[world] = float(ep.lost_steps[world]) / float(n)
     stats.length[world] = float(n)
     stats.horizon[world] = float(horizon)
 
@@ -220,6 +224,7 @@ def clear_masked(
         return
     ep.length[world] = 0
     ep.no_contact_steps[world] = no_contact_start
+    ep.lost_steps[world] = 0
     track_sum[world] = 0.0
     for k in range(episode_sums.shape[1]):
         episode_sums[world, k] = 0.0
@@ -245,12 +250,13 @@ class Episode:
         z = lambda shape, dtype=float: wp.zeros(shape, dtype=dtype, device=device)  # noqa: E731
         nan = lambda shape: wp.full(shape, float("nan"), dtype=float, device=device)  # noqa: E731
         self.ep = Episodes()
-        for name in ("clip", "frame", "length", "no_contact_steps", "reason"):
+        for name in ("clip", "frame", "length", "no_contact_steps", "lost_steps", "reason"):
             setattr(self.ep, name, z(W, wp.int32))
         self.ep.done, self.ep.time_out, self.ep.reset = z(W), z(W), z(W, wp.bool)
         self.stats = EpisodeStats()
         self.stats.sums = nan((W, term_count))
         self.stats.track, self.stats.track_alive, self.stats.length, self.stats.horizon = nan(W), nan(W), nan(W), nan(W)
+        self.stats.contact_lost = nan(W)
         self.reason_count = z(len(REASONS) + 1, wp.int32)  # per reason, then all episodes
         self.nan_count = z(1, wp.int32)
         self.clip_length, self.params, self.dt, self.device, self.world_count = clip_length, params, dt, device, W
@@ -280,5 +286,6 @@ class Episode:
 
     def clear_stats(self):
         """Forget the last finished episodes' statistics (NaN until a world finishes again)."""
-        for a in (self.stats.sums, self.stats.track, self.stats.length, self.stats.track_alive, self.stats.horizon):
+        for a in (self.stats.sums, self.stats.track, self.stats.length, self.stats.track_alive, self.stats.horizon,
+                  self.stats.contact_lost):
             a.fill_(float("nan"))

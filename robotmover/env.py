@@ -544,7 +544,7 @@ class MoveEnv:
         self._t_robot_actions = [t(a.actions) for a in self.acts]
         self._t_done, self._t_time_out = t(ep.done), t(ep.time_out)
         self.episode_length_buf = t(ep.length)
-        self._t_last = {k: t(getattr(stats, k)) for k in ("sums", "track", "track_alive", "length")}
+        self._t_last = {k: t(getattr(stats, k)) for k in ("sums", "track", "track_alive", "length", "contact_lost")}
         o = self.observation
         self._obs = [TensorDict({"policy": t(self._policy_bufs[k]), "critic": t(self._critic_bufs[k])}, batch_size=[W],
                                 device=self.torch_device) for k in (0, 1)]
@@ -734,6 +734,7 @@ class MoveEnv:
             log[f"Episode_Reward/{name}"] = torch.nanmean(last["sums"][:, k])
         log["Metrics/tracking_score"] = torch.nanmean(last["track"])
         log["Metrics/tracking_score_alive"] = torch.nanmean(last["track_alive"])
+        log["Metrics/contact_lost_share"] = torch.nanmean(last["contact_lost"])
         log["Metrics/episode_length_s"] = torch.nanmean(last["length"]) * self.dt
         return log
 

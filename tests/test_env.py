@@ -177,6 +177,11 @@ def test_forced_release_ends_the_episode_as_dropped():
     env = _env(mode="sd", num_envs=2, termination=dataclasses.replace(EnvConfig().termination, drop_time=1.0),
                action=OPENABLE)
     _release(env, expect="dropped")
+    # the dropped episodes' share of steps without gripper contact: at least the drop_time in a row
+    stats = env.episode.stats
+    share, length = stats.contact_lost.numpy(), stats.length.numpy()
+    assert np.all(share * length >= round(1.0 / env.dt) - 1e-3) and np.all(share <= 1.0), (share, length)
+    assert float(env._log()["Metrics/contact_lost_share"]) == pytest.approx(float(share.mean()), rel=1e-6)
 
 
 def test_reset_masks_reset_exactly_the_masked_worlds(sd_env):

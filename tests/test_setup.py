@@ -78,11 +78,12 @@ def test_training_resets_draw_only_training_clips():
 
 
 # ------------------------------------------------------------------------------ episode statistics
-def _finish_reference(mask, dt, clip, frame, clip_length, max_len, length, sums, track):
+def _finish_reference(mask, dt, clip, frame, clip_length, max_len, length, sums, track, lost):
     n = np.maximum(length, 1)
     start = frame - length
     horizon = np.maximum(np.minimum(clip_length[clip] - 1 - start, max_len), n)
-    return sums / (n[:, None] * dt), track / horizon, track / n, n.astype(float), horizon.astype(float)
+    return (sums / (n[:, None] * dt), track / horizon, track / n, n.astype(float), horizon.astype(float),
+            lost / n)
 
 
 def test_finish_episodes_matches_reference(device):
@@ -97,21 +98,25 @@ def test_finish_episodes_matches_reference(device):
     frame = (start + length).astype(np.int32)
     sums = rng.normal(size=(W, K)).astype(np.float32)
     track = (rng.random(W) * length).astype(np.float32)
+    lost = rng.integers(0, length + 1).astype(np.int32)  # steps without gripper contact, at most all of them
     mask = rng.random(W) < 0.7
     mask[0] = True
     max_len = 50
     ep = Episodes()
     ep.reset, ep.clip, ep.frame, ep.length = (A(mask, wp.bool, device), A(clip, wp.int32, device),
                                               A(frame, wp.int32, device), A(length, wp.int32, device))
+    ep.lost_steps = A(lost, wp.int32, device)
     stats = EpisodeStats()
     stats.sums = filled((W, K), float, device)
-    stats.track, stats.track_alive, stats.length, stats.horizon = (filled(W, float, device) for _ in range(4))
+    stats.track, stats.track_alive, stats.length, stats.horizon, stats.contact_lost = (
+        filled(W, float, device) for _ in range(5))
     wp.launch(finish_episodes, dim=W, device=device,
               inputs=[ep, A(clip_length, wp.int32, device), max_len, 0.05, A(sums, float, device),
                       A(track, float, device)], outputs=[stats])
     ref = _finish_reference(mask, 0.05, clip, frame, clip_length, max_len, length.astype(np.int64),
-                            sums.astype(np.float64), track.astype(np.float64))
-    got = [stats.sums.numpy(), *(getattr(stats, k).numpy() for k in ("track", "track_alive", "length", "horizon"))]
+                            sums.astype(np.float64), track.astype(np.float64), lost.astype(np.float64))
+    got = [stats.sums.numpy(), *(getattr(stats, k).numpy()
+                                 for k in ("track", "track_alive", "length", "horizon", "contact_lost"))]
     for g, r in zip(got, ref):
         np.testing.assert_allclose(g[mask], r[mask], rtol=1e-5)
         assert np.all(g[~mask] == -12345.0), "unmasked worlds are left alone"

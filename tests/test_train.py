@@ -572,6 +572,8 @@ def test_progress_rows_count_every_episode_ending_and_keep_the_best_checkpoint(t
     assert sum(r["episodes"] for r in rows) == counters["episodes"] > 0, "90 steps with noise: some end"
     for reason in PROGRESS_REASONS:
         assert sum(r[f"ended_{reason}"] for r in rows) == counters["terminations"][reason], reason
+    lost = [r["contact_lost_share"] for r in rows if r["contact_lost_share"] == r["contact_lost_share"]]
+    assert lost and all(0.0 <= x <= 1.0 for x in lost), "the ended episodes' share of steps without contact"
     scores = [r["eval_score"] for r in rows]
     assert all(0.0 <= s <= 1.0 for s in scores)
     best = load_checkpoint(run.best)

@@ -486,6 +486,7 @@ class _Progress:
             "mean_reward": s.get("Train/mean_reward", float("nan")),
             "episode_length_s": s.get("Train/mean_episode_length", float("nan")) * self.env.dt,
             "tracking_score": track, "tracking_score_alive": value("Metrics/tracking_score_alive"),
+            "contact_lost_share": value("Metrics/contact_lost_share"),
             "learning_rate": s.get("Loss/learning_rate", float("nan")),
             "learning_rate_mean": upd["lr_mean"], "policy_kl": upd["kl"],
             "action_std": s.get("Policy/mean_std", float("nan")),
