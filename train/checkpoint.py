@@ -85,18 +85,19 @@ def _names():
 PROGRESS_REASONS, PROGRESS_TERMS = _names()
 """Termination reasons and reward terms that progress.csv has a column for."""
 PROGRESS_FIELDS = ("iteration", "wall_s", "steps_per_s", "collect_s", "learn_s", "mean_reward", "episode_length_s",
-                   "tracking_score", "tracking_score_alive", "contact_lost_share", "learning_rate", "learning_rate_mean", "policy_kl",
-                   "action_std", "nan_resets",
+                   "tracking_score", "tracking_score_alive", "contact_lost_share", "learning_rate",
+                   "learning_rate_mean", "policy_kl", "action_std", "nan_resets",
                    "overflow_steps", "episodes", *(f"ended_{r}" for r in PROGRESS_REASONS),
                    *(f"rew_{t}" for t in PROGRESS_TERMS), "eval_score")
 """progress.csv's columns. ``tracking_score``: the paper's score of the episodes that ended lately
 (over each one's full horizon, so an early end counts as zero for the rest); ``tracking_score_alive``:
 their mean per-step score while they lasted. ``contact_lost_share``: the share of their steps without
-gripper contact, where RobotMover's imitation term (gated, and without a chain) pays nothing and the
-baselines' terms still pay unless ``reward.gate_baselines``; one episode can lose and regain contact
-many times before ``termination.drop_time`` of loss in a row ends it. ``learning_rate``: the rate after the iteration's PPO
-update (rsl-rl's; the adaptive schedule's low point within the update); ``learning_rate_mean``: the mean
-rate of the update's optimizer steps; ``policy_kl``: KL(rollout policy || updated policy) over the
+gripper contact (two robots: where either gripper has none), where RobotMover's imitation term
+(gated, and without a chain) pays nothing and the baselines' terms still pay unless
+``reward.gate_baselines``; one episode can lose and regain contact many times before
+``termination.drop_time`` of loss in a row ends it. ``learning_rate``: the rate after the iteration's
+PPO update (rsl-rl's; the adaptive schedule's low point within the update); ``learning_rate_mean``: the
+mean rate of the update's optimizer steps; ``policy_kl``: KL(rollout policy || updated policy) over the
 rollout batch, how far the update moved the policy (``UpdateWatch``). ``episodes``, ``ended_<reason>``: episodes that ended in
 the iteration and why (one episode can have several reasons). ``rew_<term>``: each reward term's
 weighted sum per second of episode, averaged over the episodes that ended lately. ``eval_score``: the
