@@ -28,6 +28,10 @@ from robotmover.config import EnvConfig, TerminationConfig
 from robotmover.env import MoveEnv
 
 GOLDEN = pathlib.Path(__file__).resolve().parent / "data" / "golden_rollout.npz"
+# extras["log"] keys added after the file was written: left out of its key-ordered rows (they would shift
+# every later column), and tested where they were added (contact_lost_share: tests/test_setup.py,
+# tests/test_env.py, tests/test_train.py)
+LOG_KEYS_ADDED = frozenset({"Metrics/contact_lost_share"})
 # A low object-tilt limit makes some worlds end (tipped) and reset inside the step.
 CASES = {"sd": dict(steps=14, amplitude=1.0, seed=5, object_tilt_max=0.06, weld_legs=False),
          "fd": dict(steps=10, amplitude=0.5, seed=6, object_tilt_max=0.9, weld_legs=None),
@@ -51,7 +55,8 @@ def rollout(name: str) -> dict[str, np.ndarray]:
         rows["done"].append(done.numpy().copy())
         rows["time_out"].append(extras["time_outs"].numpy().copy())
         rows["terms"].append(env.snapshot()["terms"])
-        rows["log"].append(np.array([float(extras["log"][k]) for k in sorted(extras["log"])]))
+        keys = [k for k in sorted(extras["log"]) if k not in LOG_KEYS_ADDED]
+        rows["log"].append(np.array([float(extras["log"][k]) for k in keys]))
     snap = env.snapshot()
     out = {k: np.stack(v) for k, v in rows.items()}
     out.update(body_q=snap["body_q"], robot_nodes=snap["robot_nodes"], ref_nodes=snap["ref_nodes"],
