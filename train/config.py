@@ -71,7 +71,8 @@ class PPOConfig:
     device_update: bool = False
     """PPO's update without a host read per optimizer step (``train/ppo_device.py``: the adaptive rate
     and the logged losses stay on the device, fused Adam on CUDA): the same update as rsl-rl's, meant to
-    make its time independent of the host's latency. Off until measured on a GPU (docs/measurements.md)."""
+    make its time independent of the host's latency. Off: on an H200 it measured 149.1 ms per update
+    against rsl-rl's 152.8 (1.02x; docs/measurements.md, docs/results.md section 3)."""
 
     def __post_init__(self):
         pos = at_least(0.0, strict=True)
