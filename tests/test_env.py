@@ -128,6 +128,14 @@ def test_scripted_drag_moves_the_chair_and_reward_follows_contact():
     _release(env, expect="released")
 
 
+def _release_action(env):
+    """Gripper open, arm lifted (sh1), everything else zero."""
+    release = _zero(env)
+    release[:, 12] = -1.0  # gripper open
+    release[:, 7] = -1.0  # sh1: lift the arm
+    return release
+
+
 def test_gated_rl_is_robotmover_without_its_chain():
     """``reward.gate_baselines=true`` with the chain weights at zero: RL's track term and RobotMover's
     imitation term are the same number on every step, in contact, sliding or released (the chain needs
@@ -136,9 +144,7 @@ def test_gated_rl_is_robotmover_without_its_chain():
     env = MoveEnv(override(EnvConfig(num_envs=2, device="cpu", mode="sd", action=OPENABLE),
                            ["reward.gate_baselines=true", "reward.chain_weights=0,0,0,0,0"]))
     gen = torch.Generator().manual_seed(11)
-    release = _zero(env)
-    release[:, 12] = -1.0  # gripper open
-    release[:, 7] = -1.0  # sh1: lift the arm
+    release = _release_action(env)
     seen = set()
     for k in range(30):
         act = torch.rand(env.num_envs, env.num_actions, generator=gen) * 0.6 - 0.3 if k < 10 else release
@@ -152,9 +158,7 @@ def test_gated_rl_is_robotmover_without_its_chain():
 
 def _release(env, expect):
     """Open the gripper and lift the arm; the imitation reward is zero whenever contact is gone."""
-    release = _zero(env)
-    release[:, 12] = -1.0  # gripper open
-    release[:, 7] = -1.0  # sh1: lift the arm
+    release = _release_action(env)
     no_contact = np.zeros(env.num_envs, dtype=bool)
     ended = np.zeros(env.num_envs, dtype=bool)
     for _ in range(40):

@@ -79,7 +79,7 @@ def main(argv=None) -> int:
                 alg.process_env_step(o, torch.randn(a.envs, device=dev, generator=gen),
                                      (torch.rand(a.envs, device=dev, generator=gen) < 0.02).long(), {})
             alg.compute_returns(obs())
-        return copy.deepcopy(alg.storage)
+        return alg.storage  # each update below gets its own copy
 
     def sync():
         if dev.type == "cuda":

@@ -136,7 +136,6 @@ def scale_probe(checkpoint, scales=(1.0, 1.25, 1.5), *, clips: int = 10, device:
         raise ValueError(f"--base-scales scales the SD base columns; this policy was trained in {cfg.mode!r}")
     weights = {m: dataclasses.replace(cfg.reward, method=m, method_weight=1.0).term_weights() for m in methods}
     env = MoveEnv(cfg)
-    drop_steps = int(round(cfg.termination.drop_time / env.dt))
     out = {"checkpoint": str(checkpoint), "trained_method": cfg.method, "clips": clips,
            "columns": list(columns), "noise": float(noise), "scales": {}}
     try:
@@ -179,7 +178,7 @@ def scale_probe(checkpoint, scales=(1.0, 1.25, 1.5), *, clips: int = 10, device:
                 "contact_lost_share": float(1.0 - np.nanmean(contact)),
                 "gate_flips_per_episode": float(flips.mean()),
                 # how long each loss of contact lasted: a slip the policy recovers from, or a drop
-                "contact_loss_runs": _loss_runs(np.asarray(sensed), drop_steps),
+                "contact_loss_runs": _loss_runs(np.asarray(sensed), env.episode.params.drop_steps),
                 # per-step noise of each task term (std / mean over every live world-step): the chain factor
                 # and the gate add to imitation's what track does not have
                 "cv": {name: float(np.nanstd(terms[..., TERMS.index(name)]) / max(mean[name], 1e-12))
