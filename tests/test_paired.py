@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import pathlib
 
 import numpy as np
 import pytest
@@ -123,3 +125,92 @@ def test_compare_draws_scripted_agents_beside_methods_and_pairs_them(tmp_path, c
     assert legends[-1] == ["scripted"]
     assert main(["compare", *(str(tmp_path / n) for n in runs), "--out", str(tmp_path / "all.png")]) == 0
     assert legends[-1] == [METHOD_LABEL["robotmover"], "feedforward", "scripted"]
+
+
+def _write_run(d: pathlib.Path, scores, clips, method, sets=None, seed=0):
+    """A run folder: eval.json and (``sets`` not None) a config.json of the defaults with ``sets`` applied."""
+    from robotmover.config import override
+    from robotmover.train.checkpoint import Run
+    from robotmover.train.config import TrainConfig
+
+    d.mkdir()
+    (d / "eval.json").write_text(json.dumps(_summary(scores, clips, method)))
+    if sets is not None:
+        cfg = TrainConfig()
+        cfg = dataclasses.replace(cfg, env=override(cfg.env, [f"reward.method={method}", f"seed={seed}", *sets]),
+                                  run_dir=str(d))
+        Run(d).write_config(cfg)
+    return str(d)
+
+
+def test_compare_gives_each_set_up_variant_of_a_method_its_own_bar(tmp_path, capsys, monkeypatch):
+    """Runs of one method trained with other settings (here RL with and without the contact gate) are not
+    seeds of one set-up: each variant gets its bar, labelled by the settings that differ, while runs that
+    differ only by seed and run folder share one; a run without config.json among configured ones is its
+    own bar; an older config without a newer key is read with that key's default, so it is no variant."""
+    import matplotlib.figure
+    from matplotlib.container import ErrorbarContainer
+
+    legends, heights, errors = [], [], []
+    real = matplotlib.figure.Figure.savefig
+
+    def keep(fig, *a, **k):
+        legends.append([t.get_text() for t in (fig.legends[0].get_texts() if fig.legends else
+                                                fig.axes[0].get_legend().get_texts())])
+        heights.append([round(p.get_height(), 6) for p in fig.axes[0].patches])
+        errors.append([(seg[1][1] - seg[0][1]) / 2 for c in fig.axes[0].containers
+                       if isinstance(c, ErrorbarContainer) for seg in c.lines[2][0].get_segments()])
+        return real(fig, *a, **k)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", keep)
+    rng = np.random.default_rng()
+    clips = ["c0", "c1", "c2"]
+    sc = {n: rng.uniform(0.2, 0.9, (3, 2)) for n in ("rm0", "rm1", "rl0", "rl1", "gate0", "bare")}
+    runs = [_write_run(tmp_path / "rm0", sc["rm0"], clips, "robotmover", [], seed=0),
+            _write_run(tmp_path / "rm1", sc["rm1"], clips, "robotmover", [], seed=1),
+            _write_run(tmp_path / "rl0", sc["rl0"], clips, "rl", [], seed=0),
+            _write_run(tmp_path / "rl1", sc["rl1"], clips, "rl", [], seed=1),
+            _write_run(tmp_path / "gate0", sc["gate0"], clips, "rl", ["reward.gate_baselines=true"]),
+            _write_run(tmp_path / "bare", sc["bare"], clips, "rl")]
+    # rm1 written before ppo.device_update existed: read with its default, still a seed of rm0's set-up
+    cfg = json.loads((tmp_path / "rm1" / "config.json").read_text())
+    del cfg["ppo"]["device_update"]
+    (tmp_path / "rm1" / "config.json").write_text(json.dumps(cfg))
+    assert main(["compare", *runs, "--out", str(tmp_path / "v.png")]) == 0
+    out = capsys.readouterr().out
+    assert legends[-1] == ["RobotMover", "RL (config.json=absent)", "RL (reward.gate_baselines=False)",
+                           "RL (reward.gate_baselines=True)"]
+    mean = lambda *n: np.mean([sc[k].mean() for k in n])  # noqa: E731
+    assert heights[-1] == [round(mean("rm0", "rm1"), 6), round(mean("bare"), 6), round(mean("rl0", "rl1"), 6),
+                           round(mean("gate0"), 6)], "each bar the mean of its own variant's runs"
+    assert errors[-1] == pytest.approx([np.std([sc["rm0"].mean(), sc["rm1"].mean()], ddof=1), 0.0,
+                                        np.std([sc["rl0"].mean(), sc["rl1"].mean()], ddof=1), 0.0]), \
+        "error bars: the runs' sample std, as the results tables give it"
+    assert "gate0  [reward.gate_baselines=True]" in out and "rl1  [reward.gate_baselines=False]" in out
+    assert "rm1  [" not in out, "seeds of one set-up carry no variant"
+    # the same run twice would count twice in its bar's mean: refused by name
+    assert main(["compare", runs[0], runs[1], runs[0], "--out", str(tmp_path / "w.png")]) == 2
+    assert "rm0 is given twice" in capsys.readouterr().err
+
+
+def test_compare_tells_agents_scored_in_other_set_ups_apart(tmp_path, capsys, monkeypatch):
+    """`eval --agent NAME --set ...` records its overrides (as a checkpoint's evaluation does), and compare
+    draws the agent in each set-up as a bar of its own instead of averaging them."""
+    import matplotlib.figure
+
+    legends = []
+    real = matplotlib.figure.Figure.savefig
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", lambda fig, *a, **k: (legends.append(
+        [t.get_text() for t in (fig.legends[0] if fig.legends else fig.axes[0].get_legend()).get_texts()]),
+        real(fig, *a, **k))[1])
+    short, plain = tmp_path / "short", tmp_path / "plain"
+    common = ["eval", "--agent", "zero", "--device", "cpu", "--clips", "1", "--seeds", "1"]
+    assert main([*common, "--set", "termination.episode_length_s=1.0", "--out", str(short)]) == 0
+    assert main([*common, "--set", "termination.episode_length_s=1.5", "--out", str(plain)]) == 0
+    ev = json.loads((short / "eval.json").read_text())
+    assert ev["env_overrides"] == ["termination.episode_length_s=1.0"]
+    assert all(e["steps"] <= 20 for e in ev["episodes_detail"])
+    capsys.readouterr()
+    assert main(["compare", str(short), str(plain), "--out", str(tmp_path / "a.png")]) == 0
+    assert legends[-1] == ["zero (eval --set=termination.episode_length_s=1.0)",
+                           "zero (eval --set=termination.episode_length_s=1.5)"]

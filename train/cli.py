@@ -144,7 +144,11 @@ def register(subparsers) -> None:
     e.add_argument("--out", default=None, help="output folder (default: the run folder)")
     e.set_defaults(func=_eval)
 
-    c = subparsers.add_parser("compare", help="methods side by side (the paper's simulation bar plot)")
+    c = subparsers.add_parser("compare", help="methods side by side (the paper's simulation bar plot)",
+                              description="One bar per method and (object, mode): the mean and std over its runs. "
+                                          "Runs of one method whose config.json (seed and logging aside) or "
+                                          "`eval --set` overrides differ get a bar per variant, labelled by "
+                                          "the settings that differ among them.")
     c.add_argument("runs", nargs="+", metavar="RUN", help="run folders with an eval.json or summary.json")
     c.add_argument("--out", default="compare.png", help="image file (.png, .pdf, .svg, .jpg)")
     c.add_argument("--allow-mixed", action="store_true",
@@ -408,6 +412,8 @@ def _eval(args) -> int:
         env_cfg = override(EnvConfig(object=args.object or "chair", mode=args.mode or "sd"), args.set)
         summary = evaluate(agent=args.agent, env_config=env_cfg, clips=args.clips, seeds=args.seeds,
                            device=args.device, split=args.split, demos=args.demos)
+        if args.set:  # recorded as a checkpoint's are: compare tells agents scored in other set-ups apart
+            summary["env_overrides"] = [str(x) for x in args.set]
     out.mkdir(parents=True, exist_ok=True)
     suffix = f"-{args.object}" if args.object and args.agent is None else ""
     if args.demos is not None:  # eval-<demos>.json: never over the run's own evaluation
@@ -432,6 +438,7 @@ def _compare(args) -> int:
     from robotmover.files import check_writable
 
     from .plots import METHOD_LABEL, plot_comparison, plot_time_to_score
+    from .variants import run_variants
 
     check_writable(args.out, what="--out", suffixes=IMAGE_SUFFIXES)
     if args.curves:
@@ -441,7 +448,7 @@ def _compare(args) -> int:
                           f"got {args.eval!r}")
     names = (args.eval, "summary.json") if args.eval == "eval.json" else (args.eval,)  # a named file: no fallback
     groups: dict = {}
-    rows, summaries = [], {}
+    rows, summaries, dirs = [], {}, []
     for r in args.runs:
         d = pathlib.Path(r)
         src = next((d / n for n in names if (d / n).is_file()), None)
@@ -452,7 +459,10 @@ def _compare(args) -> int:
         missing = [k for k in _SUMMARY_KEYS if not isinstance(s, dict) or k not in s]
         if missing:
             raise ValueError(f"{src} is not an evaluation summary: it lacks {', '.join(missing)}")
+        if str(d) in summaries:
+            raise ConfigError(f"{d} is given twice: each run counts once in its bar's mean")
         summaries[str(d)] = s
+        dirs.append(str(d))
         rows.append((s["object"], s["mode"], s["method"], s["tracking_score_mean"], s["tracking_score_std"], src.name,
                      f"{s.get('clips', '?')}x{s.get('seeds', '?')}", d.name, s.get("iteration", "?")))
     sources = {row[5] for row in rows}
@@ -462,8 +472,10 @@ def _compare(args) -> int:
         raise ConfigError("these runs were scored differently: eval.json (`robotmover eval`) for some, only the "
                           f"training-end summary.json (fewer clips, one seed) for {', '.join(only)}; run "
                           "`robotmover eval --checkpoint RUN` on those, or pass --allow-mixed")
-    for o, m, meth, mean, *_ in rows:
-        groups.setdefault((o, m), {}).setdefault(meth, []).append(mean)
+    variants = run_variants(summaries)  # runs of one method trained (or scored) differently: a bar each
+    rows = [(*row, variants[d]) for row, d in zip(rows, dirs)]
+    for o, m, meth, mean, *_, variant in rows:
+        groups.setdefault((o, m), {}).setdefault((meth, variant), []).append(mean)
     progress, quick_sets = _progress_of(args.runs) if args.curves else (None, set())  # refused before any image is drawn
     path = plot_comparison(groups, args.out)
     if args.curves:
@@ -472,9 +484,9 @@ def _compare(args) -> int:
         curves = plot_time_to_score(progress, args.curves, title=f"quick-evaluation score during training ({on})")
     print(f"{'object':<12} {'mode':<4} {'method':<11} {'score':>6} {'std':>6}  {'from':<12} {'clips x seeds':<13} "
           f"{'iteration':>9}  run")
-    for o, m, meth, mean, std, src, size, name, it in sorted(rows, key=lambda r: r[:6]):
+    for o, m, meth, mean, std, src, size, name, it, variant in sorted(rows, key=lambda r: (*r[:3], r[9], *r[3:6])):
         print(f"{o:<12} {m:<4} {METHOD_LABEL.get(meth, meth):<11} {mean:6.3f} {std:6.3f}  {src:<12} {size:<13} "
-              f"{it:>9}  {name}")
+              f"{it:>9}  {name}" + (f"  [{variant}]" if variant else ""))
     print(f"scores from {' and '.join(sorted(sources))}" + (" (mixed: --allow-mixed)" if len(sources) > 1 else ""))
     if paired is not None:
         print(f"paired over {paired['clips']} clips x {paired['seeds']} seeds: run minus the reference "

@@ -174,29 +174,40 @@ METHOD_LABEL = {m.name: m.label for m in METHODS.values()}  # the method table's
 
 
 def plot_comparison(groups: dict, out) -> pathlib.Path:
-    """Bars of tracking score per (object, mode), one bar per method: mean and std over runs.
+    """Bars of tracking score per (object, mode), one bar per method and set-up variant: mean and sample
+    std (n - 1) over runs.
 
-    ``groups`` maps (object, mode) -> method -> list of per-run mean scores.
+    ``groups`` maps (object, mode) -> bar -> list of per-run mean scores, where a bar is a method name or a
+    ``(method, variant)`` pair (``variant`` from :func:`robotmover.train.variants.run_variants`, ``""``
+    for a method's only set-up); a variant's bar is labelled "method (variant)".
     """
     plt = _plt()
     out = pathlib.Path(out)
     keys = sorted(groups)
-    methods = [m for m in METHODS if any(m in groups[k] for k in keys)]  # in the method table's order,
-    methods += sorted({m for k in keys for m in groups[k]} - set(methods))  # then scripted agents (eval --agent)
-    width = 0.8 / max(len(methods), 1)
-    fig, ax = plt.subplots(figsize=(max(6, 2.2 * len(keys)), 4), constrained_layout=True)
-    for j, m in enumerate(methods):
+    norm = {k: {(b if isinstance(b, tuple) else (b, "")): v for b, v in groups[k].items()} for k in keys}
+    order = {m: i for i, m in enumerate(METHODS)}  # the method table's order, then scripted agents (eval --agent)
+    bars = sorted({b for k in keys for b in norm[k]}, key=lambda b: (order.get(b[0], len(order)), b[0], b[1]))
+    labels = [METHOD_LABEL.get(m, m) + (f" ({v})" if v else "") for m, v in bars]
+    width = 0.8 / max(len(bars), 1)
+    long = max((len(t) for t in labels), default=0) > 24
+    fig, ax = plt.subplots(figsize=(max(6, 2.2 * len(keys)), 4 + (0.22 * len(bars) if long else 0)),
+                           constrained_layout=True)
+    for j, (bar, label) in enumerate(zip(bars, labels)):
         xs, ys, es = [], [], []
         for i, k in enumerate(keys):
-            if m in groups[k]:
-                xs.append(i + (j - (len(methods) - 1) / 2) * width)
-                ys.append(np.mean(groups[k][m]))
-                es.append(np.std(groups[k][m]))
-        ax.bar(xs, ys, width=width, yerr=es, capsize=3, label=METHOD_LABEL.get(m, m))
+            v = norm[k].get(bar)
+            if v:
+                xs.append(i + (j - (len(bars) - 1) / 2) * width)
+                ys.append(np.mean(v))
+                es.append(np.std(v, ddof=1) if len(v) > 1 else 0.0)  # the seeds' sample std, as the tables give
+        ax.bar(xs, ys, width=width, yerr=es, capsize=3, label=label)
     ax.set_xticks(range(len(keys)), [f"{o} {md.upper()}" for o, md in keys])
     ax.set_ylim(0, 1)
     ax.set_ylabel("tracking score")
-    ax.legend(ncol=max(len(methods), 1), fontsize=8, loc="upper center")
+    if long:  # variant labels: one per line, below the axes
+        fig.legend(ncol=1, fontsize=7, loc="outside lower center")
+    else:
+        ax.legend(ncol=max(len(bars), 1), fontsize=8, loc="upper center")
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out

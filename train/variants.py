@@ -1,0 +1,100 @@
+"""What tells compared runs of one method apart: their set-up variants (``robotmover compare``).
+
+``robotmover compare`` draws one bar per method and (object, mode), the mean over its runs. Runs of
+one method that were trained differently (another ``--set``: the contact gate on the RL baseline, a
+smaller entropy bonus, another action scale) are not seeds of one set-up, and averaging them into one
+bar would hide the difference the comparison is about. :func:`run_variants` finds, among the runs of
+each (object, mode, method), the settings whose values differ between them: the training config
+(``config.json`` in the run folder, flattened to dotted keys; the seed and the run's own bookkeeping
+left out) and the evaluation's own overrides (``eval --set``, the summary's ``env_overrides``). Runs
+that agree on every one of those are seeds of one variant; each variant gets its own bar, labelled by
+its values of the differing settings.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import pathlib
+
+__all__ = ["IGNORED_KEYS", "run_variants", "variant_label"]
+
+IGNORED_KEYS = frozenset({
+    "env.seed",  # what tells seeds of one set-up apart
+    "run_dir", "logger", "wandb_project",  # where and how the run logs
+    "eval_clips", "rollout_seconds", "nan_reset_share_max",  # the training-end evaluation, its rollout, a guard
+    "best_eval_interval", "best_eval_clips", "best_eval_seeds", "best_eval_demos", "best_eval_seconds",
+})
+"""Config keys that differ between seeds of one set-up, or say where a run logs and how it picks and
+checks checkpoints (the quick evaluations behind ``best.pt``), not what its policy learns from."""
+
+_ABSENT = "(unset)"
+
+
+def _flatten(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flatten(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def _config_of(run_dir: pathlib.Path) -> dict | None:
+    """The run's training config as dotted keys, or None without a ``config.json`` (an ``eval --agent``
+    folder, a hand-made summary). Read as a checkpoint's is (:meth:`Run.read_config`): a config written
+    before a setting existed gets that setting's default, the set-up it was trained with, so older runs
+    are not told apart from newer ones by keys they could not have had; a bad file is named."""
+    from .checkpoint import Run
+
+    run = Run(pathlib.Path(run_dir))
+    if not run.config_path.is_file():
+        return None
+    flat = _flatten(dataclasses.asdict(run.read_config()))
+    return {k: v for k, v in flat.items() if k not in IGNORED_KEYS}
+
+
+def _fmt(v) -> str:
+    if isinstance(v, (list, tuple)):
+        return ",".join(_fmt(x) for x in v)
+    return str(v)
+
+
+def _short(key: str) -> str:
+    return key[4:] if key.startswith("env.") else key
+
+
+def variant_label(parts: dict) -> str:
+    """``{"reward.gate_baselines": True}`` -> ``"reward.gate_baselines=True"`` (``""`` for no parts)."""
+    return ", ".join(f"{k}={v}" for k, v in parts.items())
+
+
+def run_variants(runs: dict) -> dict[str, str]:
+    """``{run_dir: summary}`` -> ``{run_dir: label}``: the settings that tell the run apart from the other
+    runs of its (object, mode, method), as ``key=value`` text; ``""`` where every run of the group agrees
+    (seeds of one set-up). A run without ``config.json`` among runs that have one is labelled
+    ``no config.json`` (its set-up is unknown, so it is not taken for a seed of theirs)."""
+    entries = []
+    for d, s in runs.items():
+        cfg = _config_of(pathlib.Path(d))
+        over = tuple(str(x) for x in (s.get("env_overrides") or ()))
+        entries.append((d, (s["object"], s["mode"], s["method"]), cfg, over))
+    labels = {}
+    for group in {g for _, g, _, _ in entries}:
+        members = [e for e in entries if e[1] == group]
+        known = [e[2] for e in members if e[2] is not None]
+        keys = sorted({k for c in known for k in c})
+        differ = [k for k in keys if len({json.dumps(c.get(k, _ABSENT), sort_keys=True) for c in known}) > 1]
+        mixed_cfg = len(known) not in (0, len(members))
+        mixed_eval = len({e[3] for e in members}) > 1
+        for d, _, cfg, over in members:
+            parts = {}
+            if cfg is None and mixed_cfg:
+                parts["config.json"] = "absent"
+            elif cfg is not None:
+                parts.update({_short(k): _fmt(cfg.get(k, _ABSENT)) for k in differ})
+            if mixed_eval:
+                parts["eval --set"] = " ".join(over) if over else "none"
+            labels[d] = variant_label(parts)
+    return labels
