@@ -84,6 +84,51 @@ class DevicePPO(PPO):
         return out
 
     # ------------------------------------------------------------------ the update
+    def _step(self, batch, sums: torch.Tensor) -> None:
+        """One optimizer step of rsl-rl 5.5.1's update on ``batch``, its losses added to ``sums`` (value,
+        surrogate, entropy), the adaptive rate moved on the device. The gradients must be zero (or None)."""
+        dev = torch.device(self.device)
+        adaptive = self.desired_kl is not None and self.schedule == "adaptive"
+        lr = self._lr
+        original_batch_size = batch.observations.batch_size[0]
+        if self.normalize_advantage_per_mini_batch:
+            with torch.no_grad():
+                batch.advantages = (batch.advantages - batch.advantages.mean()) / (batch.advantages.std() + 1e-8)
+        with torch.amp.autocast(device_type=dev.type, enabled=self.use_mixed_precision, dtype=torch.bfloat16):
+            self.actor(batch.observations, masks=batch.masks, hidden_state=batch.hidden_states[0],
+                       stochastic_output=True)
+            actions_log_prob = self.actor.get_output_log_prob(batch.actions)
+            values = self.critic(batch.observations, masks=batch.masks, hidden_state=batch.hidden_states[1])
+            distribution_params = tuple(p[:original_batch_size] for p in self.actor.output_distribution_params)
+            entropy = self.actor.output_entropy[:original_batch_size]
+            if adaptive:
+                with torch.inference_mode():
+                    kl_mean = torch.mean(self.actor.get_kl_divergence(batch.old_distribution_params,
+                                                                      distribution_params))
+                    down = torch.clamp(lr / 1.5, min=_LR_MIN)
+                    up = torch.clamp(lr * 1.5, max=_LR_MAX)
+                    new = torch.where(kl_mean > self.desired_kl * 2.0, down,
+                                      torch.where((kl_mean < self.desired_kl / 2.0) & (kl_mean > 0.0), up, lr))
+                lr.copy_(new)  # every parameter group holds this tensor
+            ratio = torch.exp(actions_log_prob - torch.squeeze(batch.old_actions_log_prob))
+            surrogate = -torch.squeeze(batch.advantages) * ratio
+            surrogate_clipped = -torch.squeeze(batch.advantages) * torch.clamp(
+                ratio, 1.0 - self.clip_param, 1.0 + self.clip_param)
+            surrogate_loss = torch.max(surrogate, surrogate_clipped).mean()
+            if self.use_clipped_value_loss:
+                value_clipped = batch.values + (values - batch.values).clamp(-self.clip_param, self.clip_param)
+                value_losses = (values - batch.returns).pow(2)
+                value_losses_clipped = (value_clipped - batch.returns).pow(2)
+                value_loss = torch.max(value_losses, value_losses_clipped).mean()
+            else:
+                value_loss = (batch.returns - values).pow(2).mean()
+            loss = surrogate_loss + self.value_loss_coef * value_loss - self.entropy_coef * entropy.mean()
+        loss.backward()
+        nn.utils.clip_grad_norm_(self.actor.parameters(), self.max_grad_norm)
+        nn.utils.clip_grad_norm_(self.critic.parameters(), self.max_grad_norm)
+        self.optimizer.step()
+        sums.add_(torch.stack([value_loss.detach(), surrogate_loss.detach(), entropy.detach().mean()]).double())
+
     def update(self) -> dict[str, float]:
         """rsl-rl 5.5.1's ``PPO.update`` for feed-forward models without RND or symmetry, on one GPU,
         with one host read at the end instead of four per optimizer step."""
@@ -91,54 +136,19 @@ class DevicePPO(PPO):
             return super().update()
         dev = torch.device(self.device)
         sums = torch.zeros(3, dtype=torch.float64, device=dev)  # value, surrogate, entropy
-        adaptive = self.desired_kl is not None and self.schedule == "adaptive"
-        lr = self._lr
         for batch in self.storage.mini_batch_generator(self.num_mini_batches, self.num_learning_epochs):
-            original_batch_size = batch.observations.batch_size[0]
-            if self.normalize_advantage_per_mini_batch:
-                with torch.no_grad():
-                    batch.advantages = (batch.advantages - batch.advantages.mean()) / (batch.advantages.std() + 1e-8)
-            with torch.amp.autocast(device_type=dev.type, enabled=self.use_mixed_precision, dtype=torch.bfloat16):
-                self.actor(batch.observations, masks=batch.masks, hidden_state=batch.hidden_states[0],
-                           stochastic_output=True)
-                actions_log_prob = self.actor.get_output_log_prob(batch.actions)
-                values = self.critic(batch.observations, masks=batch.masks, hidden_state=batch.hidden_states[1])
-                distribution_params = tuple(p[:original_batch_size] for p in self.actor.output_distribution_params)
-                entropy = self.actor.output_entropy[:original_batch_size]
-                if adaptive:
-                    with torch.inference_mode():
-                        kl_mean = torch.mean(self.actor.get_kl_divergence(batch.old_distribution_params,
-                                                                          distribution_params))
-                        down = torch.clamp(lr / 1.5, min=_LR_MIN)
-                        up = torch.clamp(lr * 1.5, max=_LR_MAX)
-                        new = torch.where(kl_mean > self.desired_kl * 2.0, down,
-                                          torch.where((kl_mean < self.desired_kl / 2.0) & (kl_mean > 0.0), up, lr))
-                    lr.copy_(new)  # every parameter group holds this tensor
-                ratio = torch.exp(actions_log_prob - torch.squeeze(batch.old_actions_log_prob))
-                surrogate = -torch.squeeze(batch.advantages) * ratio
-                surrogate_clipped = -torch.squeeze(batch.advantages) * torch.clamp(
-                    ratio, 1.0 - self.clip_param, 1.0 + self.clip_param)
-                surrogate_loss = torch.max(surrogate, surrogate_clipped).mean()
-                if self.use_clipped_value_loss:
-                    value_clipped = batch.values + (values - batch.values).clamp(-self.clip_param, self.clip_param)
-                    value_losses = (values - batch.returns).pow(2)
-                    value_losses_clipped = (value_clipped - batch.returns).pow(2)
-                    value_loss = torch.max(value_losses, value_losses_clipped).mean()
-                else:
-                    value_loss = (batch.returns - values).pow(2).mean()
-                loss = surrogate_loss + self.value_loss_coef * value_loss - self.entropy_coef * entropy.mean()
             self.optimizer.zero_grad()
-            loss.backward()
-            nn.utils.clip_grad_norm_(self.actor.parameters(), self.max_grad_norm)
-            nn.utils.clip_grad_norm_(self.critic.parameters(), self.max_grad_norm)
-            self.optimizer.step()
-            sums += torch.stack([value_loss.detach(), surrogate_loss.detach(), entropy.detach().mean()]).double()
+            self._step(batch, sums)
 
+        return self._finish(sums)
+
+    def _finish(self, sums: torch.Tensor) -> dict[str, float]:
+        """The update's end: the normalizers updated on the rollout, the one host read (losses and rate)."""
         obs = self.storage.observations.flatten(0, 1)
         self.actor.update_normalization(obs)
         self.critic.update_normalization(obs)
         num_updates = self.num_learning_epochs * self.num_mini_batches
-        value, surrogate, entropy_mean, rate = torch.cat([sums / num_updates, lr.reshape(1)]).tolist()  # the one read
+        value, surrogate, entropy_mean, rate = torch.cat([sums / num_updates, self._lr.reshape(1)]).tolist()
         self.learning_rate = rate
         self.storage.clear()
         return {"value": value, "surrogate": surrogate, "entropy": entropy_mean}
