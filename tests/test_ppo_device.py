@@ -20,7 +20,7 @@ from rsl_rl.algorithms import PPO  # noqa: E402
 from tensordict import TensorDict  # noqa: E402
 
 from robotmover.train.config import PPOConfig, runner_config  # noqa: E402
-from robotmover.train.ppo_device import DevicePPO  # noqa: E402
+from robotmover.train.ppo_device import CapturedPPO, DevicePPO  # noqa: E402
 from robotmover.train.runner import UpdateWatch  # noqa: E402
 
 N_ENVS, N_STEPS, N_OBS, N_CRITIC, N_ACT = 16, 6, 9, 11, 4
@@ -35,7 +35,7 @@ def _algorithm(cls, desired_kl, seed=0):
     """rsl-rl's PPO (or DevicePPO), built as the trainer's runner builds it: ``construct_algorithm`` on the
     ``runner_config`` of a ``PPOConfig``, whose ``device_update`` picks the class."""
     ppo = PPOConfig(hidden_dims=(32, 16), desired_kl=desired_kl, num_mini_batches=2, num_learning_epochs=3,
-                    device_update=cls is DevicePPO)
+                    device_update=cls is DevicePPO, capture_update=cls is CapturedPPO)
     cfg = {**runner_config(ppo), "num_steps_per_env": N_STEPS, "multi_gpu": None}
     torch.manual_seed(seed)
     alg = PPO.construct_algorithm(_obs(torch.Generator().manual_seed(99)),
@@ -57,8 +57,8 @@ def _fill(alg, seed):
     alg.compute_returns(_obs(gen))
 
 
-def _pair(desired_kl, seed):
-    ref, dev = _algorithm(PPO, desired_kl), _algorithm(DevicePPO, desired_kl)
+def _pair(desired_kl, seed, cls=DevicePPO):
+    ref, dev = _algorithm(PPO, desired_kl), _algorithm(cls, desired_kl)
     for a, b in zip(ref.actor.parameters(), dev.actor.parameters()):
         assert torch.equal(a, b)
     _fill(ref, seed)
@@ -76,10 +76,12 @@ def _params(alg):
     return torch.cat([p.detach().flatten() for p in list(alg.actor.parameters()) + list(alg.critic.parameters())])
 
 
+@pytest.mark.parametrize("cls", [DevicePPO, CapturedPPO], ids=["device", "captured"])
 @pytest.mark.parametrize("desired_kl", [1e-7, 0.01, 10.0], ids=["rate-falls", "rate-moves", "rate-rises"])
-def test_device_update_is_rsl_rl_update(desired_kl):
+def test_device_update_is_rsl_rl_update(desired_kl, cls):
+    """Both DevicePPO and CapturedPPO (on the CPU: its buffered step, eagerly) update as rsl-rl does."""
     seed = int(np.random.SeedSequence().entropy % 2**31)
-    ref, dev = _pair(desired_kl, seed)
+    ref, dev = _pair(desired_kl, seed, cls)
     watch_ref, watch_dev = UpdateWatch(ref), UpdateWatch(dev)
     for k in range(2):  # two updates: the second starts from Adam's moments and the moved rate
         if k:
@@ -131,6 +133,9 @@ def test_device_update_is_chosen_by_the_config_and_refuses_another_optimizer():
     from rsl_rl.utils import resolve_callable
 
     assert resolve_callable("robotmover.train.ppo_device:DevicePPO") is DevicePPO
+    name = runner_config(PPOConfig(capture_update=True))["algorithm"]["class_name"]
+    assert name == "robotmover.train.ppo_device:CapturedPPO" and resolve_callable(name) is CapturedPPO
+    assert issubclass(CapturedPPO, DevicePPO), "capture_update implies device_update"
     cfg = {**runner_config(PPOConfig(hidden_dims=(8,), device_update=True)), "multi_gpu": None}
     cfg["algorithm"]["optimizer"] = "sgd"
     with pytest.raises(ValueError, match="Adam"):
@@ -138,16 +143,17 @@ def test_device_update_is_chosen_by_the_config_and_refuses_another_optimizer():
                                 SimpleNamespace(num_envs=N_ENVS, num_actions=N_ACT), cfg, "cpu")
 
 
-def test_a_run_with_device_update_trains_logs_its_rates_and_resumes(tmp_path):
-    """The trainer's path: rsl-rl builds DevicePPO from the config, progress.csv logs the rates of its
-    optimizer steps, the checkpoint resumes."""
+@pytest.mark.parametrize("capture", [False, True], ids=["device", "captured"])
+def test_a_run_with_device_update_trains_logs_its_rates_and_resumes(tmp_path, capture):
+    """The trainer's path: rsl-rl builds DevicePPO (CapturedPPO) from the config, progress.csv logs the
+    rates of its optimizer steps, the checkpoint resumes."""
     from robotmover.config import EnvConfig
     from robotmover.train.checkpoint import load_checkpoint
     from robotmover.train.config import TrainConfig
     from robotmover.train.runner import train
 
     ppo = PPOConfig(num_steps_per_env=4, hidden_dims=(32, 32), num_learning_epochs=2, num_mini_batches=2,
-                    save_interval=1, device_update=True)
+                    save_interval=1, device_update=True, capture_update=capture)
     cfg = TrainConfig(env=EnvConfig(num_envs=2, device="cpu"), ppo=ppo, iterations=2,
                       run_dir=str(tmp_path / "run"), eval_clips=2, rollout_seconds=0.5)
     run = train(cfg, log=lambda line: None, evaluate_at_end=False)
@@ -169,8 +175,10 @@ def test_the_update_benchmark_runs_and_reports_both_updates(tmp_path):
     subprocess.run([sys.executable, "tools/ppo_update_bench.py", "--device", "cpu", "--envs", "8", "--steps", "4",
                     "--repeats", "1", "--json", str(out)], check=True, capture_output=True, text=True)
     r = json.loads(out.read_text())
-    assert set(r["update_s"]) == {"rsl_rl", "device_update"} and r["optimizer_steps_per_update"] == 20
-    assert r["max_weight_difference_after_one_update"] < 1e-3 * max(r["max_weight_change_of_one_update"], 1e-9) + 1e-6
+    assert set(r["update_s"]) == {"rsl_rl", "device_update", "capture_update"} and r["optimizer_steps_per_update"] == 20
+    for key in ("max_weight_difference_after_one_update", "max_weight_difference_after_one_update_captured"):
+        assert r[key] < 1e-3 * max(r["max_weight_change_of_one_update"], 1e-9) + 1e-6, key
+    assert r["graph_captured"] is False, "on the CPU the captured update runs its step eagerly"
     bad = subprocess.run([sys.executable, "tools/ppo_update_bench.py", "--device", "cpu", "--envs", "0"],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and "--envs must be >= 1" in bad.stderr

@@ -1,12 +1,15 @@
 #!/usr/bin/env python3
-"""Time rsl-rl's PPO update against `ppo.device_update` (train/ppo_device.py) on the trainer's sizes.
+"""Time rsl-rl's PPO update against `ppo.device_update` and `ppo.capture_update` (train/ppo_device.py)
+on the trainer's sizes.
 
-Both algorithms are built from `runner_config` (the trainer's networks, 5 epochs x 4 minibatches by
-default), start from the same weights, and update on the same random rollout (4096 worlds x 24 steps
-of the chair's observation sizes by default). Reported: each update's median wall time over
-`--repeats` updates (the device synchronized before and after each), their ratio, and how far one
-update of each moves the weights apart (fused Adam on CUDA rounds differently from rsl-rl's foreach
-Adam; on the CPU both are the single-tensor Adam).
+The three algorithms are built from `runner_config` (the trainer's networks, 5 epochs x 4 minibatches
+by default), start from the same weights, and update on the same random rollout (4096 worlds x 24
+steps of the chair's observation sizes by default). Reported: each update's median wall time over
+`--repeats` updates (the device synchronized before and after each), the ratios to rsl-rl's, and how
+far one update of each moves the weights from rsl-rl's (fused Adam on CUDA rounds differently from
+rsl-rl's foreach Adam; on the CPU all are the single-tensor Adam). The captured update's first update
+warms up, captures its graph and replays it (`graph_captured` says whether it did: on the CPU it runs
+the same step eagerly), so its one-update comparison covers the replays too.
 
     python tools/ppo_update_bench.py --device cuda:0 --json $OUT/ppo-update.json
     python tools/ppo_update_bench.py --device cpu --envs 64 --repeats 3      # a smoke run here
@@ -50,7 +53,7 @@ def main(argv=None) -> int:
     from tensordict import TensorDict
 
     from robotmover.train.config import PPOConfig, runner_config
-    from robotmover.train.ppo_device import DevicePPO
+    from robotmover.train.ppo_device import CapturedPPO, DevicePPO
 
     dev = torch.device(a.device)
     if dev.type == "cuda" and not torch.cuda.is_available():
@@ -62,10 +65,10 @@ def main(argv=None) -> int:
                            "critic": torch.randn(a.envs, a.critic_obs, device=dev, generator=gen)},
                           batch_size=[a.envs], device=dev)
 
-    def build(device_update):
+    def build(kind):
         """As the trainer's runner builds it: construct_algorithm on the runner_config (which picks the class)."""
         ppo = PPOConfig(num_mini_batches=a.mini_batches, num_learning_epochs=a.epochs, num_steps_per_env=a.steps,
-                        device_update=device_update)
+                        device_update=kind == "device_update", capture_update=kind == "capture_update")
         torch.manual_seed(0)
         with contextlib.redirect_stdout(io.StringIO()):  # it prints both networks
             return PPO.construct_algorithm(obs(), SimpleNamespace(num_envs=a.envs, num_actions=a.actions),
@@ -88,23 +91,25 @@ def main(argv=None) -> int:
     def params(alg):
         return torch.cat([p.detach().flatten() for p in list(alg.actor.parameters()) + list(alg.critic.parameters())])
 
-    ref, new = build(False), build(True)
-    assert isinstance(new, DevicePPO) and not isinstance(ref, DevicePPO)
+    algs = {k: build(k) for k in ("rsl_rl", "device_update", "capture_update")}
+    assert type(algs["device_update"]) is DevicePPO and type(algs["capture_update"]) is CapturedPPO
+    assert not isinstance(algs["rsl_rl"], DevicePPO)
+    ref = algs["rsl_rl"]
     p_start = params(ref)
     rollout = fill(ref)
     # one update of each from the same state: how far apart they end
-    ref.storage, new.storage = copy.deepcopy(rollout), copy.deepcopy(rollout)
-    torch.manual_seed(1)
-    ref.update()
-    torch.manual_seed(1)
-    new.update()
-    p_ref, p_new = params(ref), params(new)
-    diff = float((p_new - p_ref).abs().max())
+    for alg in algs.values():
+        alg.storage = copy.deepcopy(rollout)
+        torch.manual_seed(1)
+        alg.update()
+    p_ref = params(ref)
+    diffs = {k: float((params(alg) - p_ref).abs().max()) for k, alg in algs.items() if k != "rsl_rl"}
     moved = float((p_ref - p_start).abs().max())
-    lr_ref, lr_new = float(ref.learning_rate), float(new.learning_rate)
+    lrs = {k: float(alg.learning_rate) for k, alg in algs.items()}
+    captured = algs["capture_update"]._graph is not None
 
     times = {}
-    for label, alg in (("rsl_rl", ref), ("device_update", new)):
+    for label, alg in algs.items():
         t = []
         for _ in range(a.repeats + 1):
             alg.storage = copy.deepcopy(rollout)
@@ -118,13 +123,17 @@ def main(argv=None) -> int:
     out = {"device": name, "torch": torch.__version__, "envs": a.envs, "steps": a.steps,
            "optimizer_steps_per_update": a.epochs * a.mini_batches, "repeats": a.repeats,
            "update_s": times, "ratio": times["rsl_rl"] / times["device_update"],
-           "max_weight_difference_after_one_update": diff, "max_weight_change_of_one_update": moved,
-           "learning_rate_after_one_update": {"rsl_rl": lr_ref, "device_update": lr_new}}
+           "ratio_captured": times["rsl_rl"] / times["capture_update"], "graph_captured": captured,
+           "max_weight_difference_after_one_update": diffs["device_update"],
+           "max_weight_difference_after_one_update_captured": diffs["capture_update"],
+           "max_weight_change_of_one_update": moved, "learning_rate_after_one_update": lrs}
     print(f"{name}, {a.envs} worlds x {a.steps} steps, {a.epochs} x {a.mini_batches} optimizer steps per update")
     print(f"  update, median of {a.repeats}: rsl-rl {times['rsl_rl'] * 1e3:.1f} ms, device_update "
-          f"{times['device_update'] * 1e3:.1f} ms (ratio {out['ratio']:.2f})")
-    print(f"  after one update from the same state: weights differ by <= {diff:.2e} (the update moves them "
-          f"by up to {moved:.2e}); learning rate {lr_ref:.6g} vs {lr_new:.6g}")
+          f"{times['device_update'] * 1e3:.1f} ms (ratio {out['ratio']:.2f}), capture_update "
+          f"{times['capture_update'] * 1e3:.1f} ms (ratio {out['ratio_captured']:.2f}; graph captured: {captured})")
+    print(f"  after one update from the same state: weights differ from rsl-rl's by <= {diffs['device_update']:.2e} "
+          f"(device_update) and {diffs['capture_update']:.2e} (capture_update); the update moves them by up to "
+          f"{moved:.2e}; learning rate {lrs['rsl_rl']:.6g} / {lrs['device_update']:.6g} / {lrs['capture_update']:.6g}")
     if a.json:
         pathlib.Path(a.json).write_text(json.dumps(out, indent=1) + "\n")
     return 0

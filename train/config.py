@@ -73,6 +73,11 @@ class PPOConfig:
     and the logged losses stay on the device, fused Adam on CUDA): the same update as rsl-rl's, meant to
     make its time independent of the host's latency. Off: on an H200 it measured 149.1 ms per update
     against rsl-rl's 152.8 (1.02x; docs/measurements.md, docs/results.md section 3)."""
+    capture_update: bool = False
+    """``device_update`` with each optimizer step replayed from one CUDA graph (``train/ppo_device.py``:
+    ``CapturedPPO``), against the update's per-step kernel launches, which bound it on the GPU (two
+    minibatches halve its time, docs/measurements.md). Implies ``device_update``. On the CPU the same
+    step runs eagerly. Off: not yet measured on a GPU."""
 
     def __post_init__(self):
         pos = at_least(0.0, strict=True)
@@ -168,7 +173,8 @@ def runner_config(ppo: PPOConfig | None = None, *, run_name: str = "") -> dict:
         "check_for_nan": False,
         "obs_groups": {"actor": ["policy"], "critic": ["critic"]},
         "algorithm": {
-            "class_name": "robotmover.train.ppo_device:DevicePPO" if p.device_update else "PPO",
+            "class_name": ("robotmover.train.ppo_device:CapturedPPO" if p.capture_update
+                           else "robotmover.train.ppo_device:DevicePPO" if p.device_update else "PPO"),
             "num_learning_epochs": p.num_learning_epochs,
             "num_mini_batches": p.num_mini_batches,
             "learning_rate": p.learning_rate,

@@ -29,7 +29,7 @@ import torch
 from rsl_rl.algorithms import PPO
 from torch import nn
 
-__all__ = ["DevicePPO"]
+__all__ = ["CapturedPPO", "DevicePPO"]
 
 _LR_MIN, _LR_MAX = 1e-5, 1e-2  # rsl-rl 5.5's adaptive schedule bounds
 
@@ -152,3 +152,157 @@ class DevicePPO(PPO):
         self.learning_rate = rate
         self.storage.clear()
         return {"value": value, "surrogate": surrogate, "entropy": entropy_mean}
+
+
+class _Batch:
+    """A minibatch in the shape :meth:`DevicePPO._step` reads (rsl-rl's ``RolloutStorage.Batch`` fields)."""
+
+    masks = None
+    hidden_states = (None, None)
+
+    def __init__(self, **fields):
+        self.__dict__.update(fields)
+
+
+class CapturedPPO(DevicePPO):
+    """:class:`DevicePPO` with each optimizer step replayed from one CUDA graph (``ppo.capture_update``).
+
+    At 5 epochs x 4 minibatches an update is 20 optimizer steps of some hundred small kernels each, and
+    on the GPU its time follows the number of steps, not the samples they cover (docs/measurements.md:
+    two minibatches halve it): the host launching kernels is the bound. Here the step (forward, loss,
+    backward, gradient clipping, fused Adam with the rate on the device, the adaptive rate) is captured
+    once into a CUDA graph and replayed for every minibatch, one launch each.
+
+    What a replay reads must stay where the capture found it, so
+
+    - each update first copies the rollout (observations, actions, values, returns, advantages, log
+      probabilities, old distribution parameters) into buffers of its own, allocated once, and a
+      minibatch is the replay gathering rows of those by an index buffer the host fills (one device
+      copy); the minibatch order is rsl-rl's (one ``randperm`` per update, the same split every epoch);
+    - the observation normalizers' ``_std``, which rsl-rl's ``EmpiricalNormalization.update`` rebinds
+      to a new tensor, is copied back into the captured one after every update;
+    - Adam runs fused and ``capturable`` (its step counts on the device).
+
+    The first update runs its first ``WARMUP`` steps eagerly on a side stream (as CUDA graph capture
+    requires), captures the next one and replays from there; a change of the rollout's size recaptures.
+    On the CPU there is nothing to capture and the same buffered step runs eagerly
+    (``tests/test_ppo_device.py`` checks it against rsl-rl's update). Checkpoints are DevicePPO's.
+    """
+
+    WARMUP = 3
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        if self.covered and (self.normalize_advantage_per_mini_batch or self.use_mixed_precision):
+            raise ValueError("ppo.capture_update covers rsl-rl's update without per-minibatch advantage "
+                             "normalization and without mixed precision")
+        self._graph = None
+        self._buffers = None
+        self._warm = 0
+
+    def _use_device_rate(self) -> None:
+        super()._use_device_rate()
+        if torch.device(self.device).type == "cuda":
+            for group in self.optimizer.param_groups:
+                group["capturable"] = True
+        self._graph, self._warm = None, 0  # a new rate tensor, a loaded optimizer state: capture again
+
+    def _fill_buffers(self) -> None:
+        st = self.storage
+        obs = st.observations.flatten(0, 1)
+        src = {"obs": {k: obs[k] for k in obs.keys()}, "actions": st.actions.flatten(0, 1),
+               "values": st.values.flatten(0, 1), "returns": st.returns.flatten(0, 1),
+               "advantages": st.advantages.flatten(0, 1), "old_log_prob": st.actions_log_prob.flatten(0, 1),
+               "old_params": [p.flatten(0, 1) for p in st.distribution_params]}
+        n = src["actions"].shape[0]
+        mb = n // self.num_mini_batches
+        b = self._buffers
+        if b is None or b["n"] != n:
+            self._graph, self._warm = None, 0
+            b = self._buffers = {
+                "n": n, "mb": mb, "idx": torch.zeros(mb, dtype=torch.long, device=src["actions"].device),
+                "obs": {k: v.clone() for k, v in src["obs"].items()},
+                **{k: src[k].clone() for k in ("actions", "values", "returns", "advantages", "old_log_prob")},
+                "old_params": [p.clone() for p in src["old_params"]],
+                "sums": torch.zeros(3, dtype=torch.float64, device=src["actions"].device),
+                # the rate of each optimizer step, written by the step itself (Python hooks do not run in replays)
+                "rates": torch.zeros(self.num_learning_epochs * self.num_mini_batches, dtype=torch.float32,
+                                     device=src["actions"].device),
+                "k": torch.zeros(1, dtype=torch.long, device=src["actions"].device)}
+            return
+        for k, v in src["obs"].items():
+            b["obs"][k].copy_(v)
+        for k in ("actions", "values", "returns", "advantages", "old_log_prob"):
+            b[k].copy_(src[k])
+        for dst, p in zip(b["old_params"], src["old_params"]):
+            dst.copy_(p)
+
+    def _buffered_step(self) -> None:
+        """The step on the rows ``idx`` of the update's buffers: what the graph holds."""
+        from tensordict import TensorDict
+
+        b, idx = self._buffers, self._buffers["idx"]
+        batch = _Batch(observations=TensorDict({k: v[idx] for k, v in b["obs"].items()}, batch_size=[b["mb"]]),
+                       actions=b["actions"][idx], values=b["values"][idx], returns=b["returns"][idx],
+                       advantages=b["advantages"][idx], old_actions_log_prob=b["old_log_prob"][idx],
+                       old_distribution_params=tuple(p[idx] for p in b["old_params"]))
+        self._step(batch, b["sums"])
+        b["rates"].index_copy_(0, b["k"], self._lr.reshape(1))
+        b["k"].add_(1)
+
+    def step_rates(self) -> torch.Tensor:
+        """The learning rate of each optimizer step of the latest update (a device tensor), for
+        :class:`robotmover.train.runner.UpdateWatch`: its optimizer hook does not see graph replays."""
+        return self._buffers["rates"]
+
+    def _normalizers(self) -> list:
+        return [m.obs_normalizer for m in (self.actor, self.critic)
+                if isinstance(getattr(m, "obs_normalizer", None), nn.Module) and hasattr(m.obs_normalizer, "_std")]
+
+    def _minibatch(self) -> None:
+        if self._graph is not None:
+            self._graph.replay()
+            return
+        if torch.device(self.device).type != "cuda":
+            self.optimizer.zero_grad()
+            self._buffered_step()
+            return
+        cur = torch.cuda.current_stream()
+        if self._warm < self.WARMUP:  # eager steps on a side stream before the capture (CUDA graphs' rule)
+            side = torch.cuda.Stream()
+            side.wait_stream(cur)
+            with torch.cuda.stream(side):
+                self.optimizer.zero_grad(set_to_none=True)
+                self._buffered_step()
+            cur.wait_stream(side)
+            self._warm += 1
+            return
+        self.optimizer.zero_grad(set_to_none=True)  # the capture's backward allocates the gradients it replays into
+        self._captured_std = [n._std for n in self._normalizers()]
+        graph = torch.cuda.CUDAGraph()
+        with torch.cuda.graph(graph):
+            self._buffered_step()
+        self._graph = graph
+        graph.replay()  # the capture recorded the step, it did not run it
+
+    def update(self) -> dict[str, float]:
+        """rsl-rl 5.5.1's ``PPO.update`` (as :meth:`DevicePPO.update`), each optimizer step one graph replay."""
+        if not self.covered:
+            return super().update()
+        self._fill_buffers()
+        b = self._buffers
+        b["sums"].zero_()
+        b["k"].zero_()
+        mb = b["mb"]
+        indices = torch.randperm(self.num_mini_batches * mb, requires_grad=False, device=self.device)  # rsl-rl's order
+        for _ in range(self.num_learning_epochs):
+            for i in range(self.num_mini_batches):
+                b["idx"].copy_(indices[i * mb:(i + 1) * mb])
+                self._minibatch()
+        out = self._finish(b["sums"])
+        if self._graph is not None:  # the graph reads the normalizers' std where the capture found it
+            for norm, captured in zip(self._normalizers(), self._captured_std):
+                if norm._std is not captured:
+                    captured.copy_(norm._std)
+                    norm._std = captured
+        return out

@@ -274,6 +274,8 @@ class UpdateWatch:
     def _on_step(self, optimizer, args, kwargs) -> None:
         import torch
 
+        if torch.cuda.is_available() and torch.cuda.is_current_stream_capturing():
+            return  # ppo.capture_update recording its step: the algorithm keeps the rates itself (step_rates)
         lr = optimizer.param_groups[0]["lr"]
         # a device rate (ppo.device_update) is copied, not read: the update reads the device once, at its end
         self.lrs.append(lr.detach().clone() if torch.is_tensor(lr) else float(lr))
@@ -282,7 +284,9 @@ class UpdateWatch:
         import torch
 
         alg, actor = self.alg, self.alg.actor
-        if self.lrs and torch.is_tensor(self.lrs[0]):
+        if hasattr(alg, "step_rates"):  # a captured update: replays run no Python hook, the step records its rate
+            self.lrs = alg.step_rates().double().tolist()
+        elif self.lrs and torch.is_tensor(self.lrs[0]):
             self.lrs = torch.stack(self.lrs).double().tolist()
         self.lr_mean = float(np.mean(self.lrs)) if self.lrs else float("nan")
         self.last_lrs, self.lrs = self.lrs, []
