@@ -182,3 +182,35 @@ def test_the_update_benchmark_runs_and_reports_both_updates(tmp_path):
     bad = subprocess.run([sys.executable, "tools/ppo_update_bench.py", "--device", "cpu", "--envs", "0"],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and "--envs must be >= 1" in bad.stderr
+
+
+def test_the_captured_step_reads_nothing_back_to_the_host(monkeypatch):
+    """A CUDA graph cannot hold a host read: CapturedPPO's step (what it captures) makes none. On the CPU
+    the step runs eagerly, so every tensor method that would synchronize a GPU is counted around it."""
+    import sys
+
+    seed = int(np.random.SeedSequence().entropy % 2**31)
+    _, alg = _pair(0.01, seed, CapturedPPO)
+    _update(alg, UpdateWatch(alg), seed)  # buffers allocated, the step run once
+    alg._fill_buffers()  # a fresh rollout's copy into them is device work too
+    reads = []
+
+    def counted(name, real):
+        def read(self, *a, **k):
+            f = sys._getframe(1)
+            # torch.optim's _get_value: the CPU's single-tensor Adam reads its step counts (host tensors);
+            # fused, capturable Adam on CUDA keeps them on the device, so those reads are not the captured step's
+            if not f.f_code.co_filename.endswith("torch/optim/optimizer.py"):
+                reads.append(f"{name} at {f.f_code.co_filename.split('/')[-1]}:{f.f_lineno}")
+            return real(self, *a, **k)
+        return read
+
+    for name in ("item", "cpu", "numpy", "tolist", "nonzero", "__bool__", "__int__", "__float__"):
+        monkeypatch.setattr(torch.Tensor, name, counted(name, getattr(torch.Tensor, name)))
+    alg._buffers["idx"].copy_(torch.randperm(alg._buffers["n"])[:alg._buffers["mb"]])
+    alg._buffers["k"].zero_()  # the update's start sets the rate slot
+    alg.optimizer.zero_grad()
+    alg._buffered_step()
+    assert reads == [], f"host reads in the captured step: {reads}"
+    alg._finish(alg._buffers["sums"])  # the counter does see one: the update ends with its single read
+    assert any(r.startswith("tolist at ppo_device.py") for r in reads), reads

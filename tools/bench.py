@@ -272,7 +272,7 @@ def count_host_reads(mode, worlds, args):
     with HostReads() as step_reads:
         for _ in range(args.steps):
             env.step(actions)
-    ppo = PPOConfig(device_update=args.device_update)
+    ppo = PPOConfig(device_update=args.device_update, capture_update=args.capture_update)
     with tempfile.TemporaryDirectory() as log_dir:
         runner = make_runner(env, ppo, log_dir=log_dir, device=str(env.torch_device), sink=lambda *a: None)
         runner.learn(num_learning_iterations=1)  # warm-up iteration
@@ -282,7 +282,7 @@ def count_host_reads(mode, worlds, args):
     env.close()
     iterations = 2
     return {"mode": mode, "worlds": worlds, "steps": args.steps, "steps_per_iteration": ppo.num_steps_per_env,
-            "device_update": ppo.device_update,
+            "device_update": ppo.device_update, "capture_update": ppo.capture_update,
             "env_step": step_reads.total() / args.steps,
             "rollout_per_step": it_reads.total("rollout") / (iterations * ppo.num_steps_per_env),
             "update_log_per_iteration": it_reads.total("update/log") / iterations,
@@ -330,6 +330,9 @@ def main(argv=None) -> int:
     p.add_argument("--check-graph", action="store_true")
     p.add_argument("--device-update", action="store_true",
                    help="with --count-host-reads: train with ppo.device_update (train/ppo_device.py)")
+    p.add_argument("--capture-update", action="store_true",
+                   help="with --count-host-reads: train with ppo.capture_update (train/ppo_device.py; on the CPU its "
+                        "step runs eagerly, so the count shows what a capture would meet)")
     p.add_argument("--count-host-reads", action="store_true",
                    help="count host reads (GPU synchronizations) per env step and per PPO iteration")
     p.add_argument("--train-iterations", type=int, default=0,
