@@ -419,3 +419,16 @@ def test_play_planner_rearranges_chairs_and_writes_the_sequence(tmp_path, capsys
         tiny_config(), env=EnvConfig(object="table", num_envs=2, device="cpu")))
     assert main(["play", "--checkpoint", str(table), "--planner", str(goals), "--out", str(usd)]) == 2
     assert "planner moves with a chair policy" in capsys.readouterr().err
+
+
+def test_metrics_compare_tells_columns_of_one_method_apart():
+    """Two checkpoints of one method head their columns with their run folders (a bare method name would
+    leave the reader guessing which is which); a method that heads one column keeps its bare name."""
+    from robotmover.train.metrics import metrics_table
+
+    rows = {"LIN-CAP": {"value": 1.1, "unit": "m/s"}}
+    table = metrics_table([{"method": "robotmover", "checkpoint": "docs/results/x/run-a/policy.pt", "metrics": rows},
+                           {"method": "robotmover", "checkpoint": "runs/run-b/checkpoints/latest.pt", "metrics": rows},
+                           {"method": "rl_ee", "checkpoint": "docs/results/x/run-c/policy.pt", "metrics": rows},
+                           {"method": "scripted", "agent": "scripted", "metrics": rows}])
+    assert table.splitlines()[0] == "| metric | robotmover (run-a) | robotmover (run-b) | rl_ee | scripted |"
