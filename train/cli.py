@@ -448,7 +448,7 @@ def _compare(args) -> int:
                           f"got {args.eval!r}")
     names = (args.eval, "summary.json") if args.eval == "eval.json" else (args.eval,)  # a named file: no fallback
     groups: dict = {}
-    rows, summaries, dirs = [], {}, []
+    rows, summaries = [], {}
     for r in args.runs:
         d = pathlib.Path(r)
         src = next((d / n for n in names if (d / n).is_file()), None)
@@ -462,7 +462,6 @@ def _compare(args) -> int:
         if str(d) in summaries:
             raise ConfigError(f"{d} is given twice: each run counts once in its bar's mean")
         summaries[str(d)] = s
-        dirs.append(str(d))
         rows.append((s["object"], s["mode"], s["method"], s["tracking_score_mean"], s["tracking_score_std"], src.name,
                      f"{s.get('clips', '?')}x{s.get('seeds', '?')}", d.name, s.get("iteration", "?")))
     sources = {row[5] for row in rows}
@@ -473,7 +472,7 @@ def _compare(args) -> int:
                           f"training-end summary.json (fewer clips, one seed) for {', '.join(only)}; run "
                           "`robotmover eval --checkpoint RUN` on those, or pass --allow-mixed")
     variants = run_variants(summaries)  # runs of one method trained (or scored) differently: a bar each
-    rows = [(*row, variants[d]) for row, d in zip(rows, dirs)]
+    rows = [(*row, variants[d]) for row, d in zip(rows, summaries)]  # a run given twice was refused above
     for o, m, meth, mean, *_, variant in rows:
         groups.setdefault((o, m), {}).setdefault((meth, variant), []).append(mean)
     progress, quick_sets = _progress_of(args.runs) if args.curves else (None, set())  # refused before any image is drawn

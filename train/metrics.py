@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import pathlib
 import time
 from dataclasses import dataclass
 
@@ -582,17 +581,13 @@ def format_value(name: str, result: dict) -> str:
     return f"{v:.3f} m / {result['heading_error_rad']:.3f} rad ({result['completed']}/{result['trials']} lasted)"
 
 
-def _run_name(checkpoint: str) -> str:
-    """The run folder a checkpoint belongs to: ``<run>/policy.pt`` and ``<run>/checkpoints/<file>.pt`` -> run."""
-    p = pathlib.PurePath(checkpoint)
-    return p.parent.parent.name if p.parent.name == "checkpoints" else p.parent.name
-
-
 def metrics_table(summaries: list[dict]) -> str:
     """A markdown table: one row per metric, one column per summary, headed by its method; where a method
     heads more than one column, each checkpoint's column adds its run folder's name so they can be told apart."""
+    from .cli_common import run_dir_of
+
     methods = [s.get("method", "?") for s in summaries]
-    heads = [f"{m} ({_run_name(s['checkpoint'])})" if methods.count(m) > 1 and s.get("checkpoint") else m
+    heads = [f"{m} ({run_dir_of(s['checkpoint']).name})" if methods.count(m) > 1 and s.get("checkpoint") else m
              for m, s in zip(methods, summaries)]
     names = [m for m in METRICS if any(m in s["metrics"] for s in summaries)]
     lines = ["| metric | " + " | ".join(heads) + " |", "|---|" + "---:|" * len(heads)]

@@ -177,16 +177,15 @@ def plot_comparison(groups: dict, out) -> pathlib.Path:
     """Bars of tracking score per (object, mode), one bar per method and set-up variant: mean and sample
     std (n - 1) over runs.
 
-    ``groups`` maps (object, mode) -> bar -> list of per-run mean scores, where a bar is a method name or a
-    ``(method, variant)`` pair (``variant`` from :func:`robotmover.train.variants.run_variants`, ``""``
-    for a method's only set-up); a variant's bar is labelled "method (variant)".
+    ``groups`` maps (object, mode) -> (method, variant) -> list of per-run mean scores (``variant`` from
+    :func:`robotmover.train.variants.run_variants`, ``""`` for a method's only set-up); a variant's bar is
+    labelled "method (variant)".
     """
     plt = _plt()
     out = pathlib.Path(out)
     keys = sorted(groups)
-    norm = {k: {(b if isinstance(b, tuple) else (b, "")): v for b, v in groups[k].items()} for k in keys}
     order = {m: i for i, m in enumerate(METHODS)}  # the method table's order, then scripted agents (eval --agent)
-    bars = sorted({b for k in keys for b in norm[k]}, key=lambda b: (order.get(b[0], len(order)), b[0], b[1]))
+    bars = sorted({b for k in keys for b in groups[k]}, key=lambda b: (order.get(b[0], len(order)), b[0], b[1]))
     labels = [METHOD_LABEL.get(m, m) + (f" ({v})" if v else "") for m, v in bars]
     width = 0.8 / max(len(bars), 1)
     long = max((len(t) for t in labels), default=0) > 24
@@ -195,7 +194,7 @@ def plot_comparison(groups: dict, out) -> pathlib.Path:
     for j, (bar, label) in enumerate(zip(bars, labels)):
         xs, ys, es = [], [], []
         for i, k in enumerate(keys):
-            v = norm[k].get(bar)
+            v = groups[k].get(bar)
             if v:
                 xs.append(i + (j - (len(bars) - 1) / 2) * width)
                 ys.append(np.mean(v))

@@ -256,8 +256,7 @@ class CapturedPPO(DevicePPO):
         return self._buffers["rates"]
 
     def _normalizers(self) -> list:
-        return [m.obs_normalizer for m in (self.actor, self.critic)
-                if isinstance(getattr(m, "obs_normalizer", None), nn.Module) and hasattr(m.obs_normalizer, "_std")]
+        return [m.obs_normalizer for m in (self.actor, self.critic) if hasattr(getattr(m, "obs_normalizer", None), "_std")]
 
     def _minibatch(self) -> None:
         if self._graph is not None:

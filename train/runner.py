@@ -266,7 +266,10 @@ class UpdateWatch:
         self.last_lrs: list[float] = []
         self.kl = float("nan")
         self.lr_mean = float("nan")
-        alg.optimizer.register_step_pre_hook(self._on_step)
+        # a captured update (ppo.capture_update) records its steps' rates itself: graph replays run no hook
+        self._rates_of_alg = getattr(alg, "covered", False) and hasattr(alg, "step_rates")
+        if not self._rates_of_alg:
+            alg.optimizer.register_step_pre_hook(self._on_step)
         actor = alg.actor
         self._update_normalization = actor.update_normalization
         actor.update_normalization = self._on_update_end
@@ -274,8 +277,6 @@ class UpdateWatch:
     def _on_step(self, optimizer, args, kwargs) -> None:
         import torch
 
-        if torch.cuda.is_available() and torch.cuda.is_current_stream_capturing():
-            return  # ppo.capture_update recording its step: the algorithm keeps the rates itself (step_rates)
         lr = optimizer.param_groups[0]["lr"]
         # a device rate (ppo.device_update) is copied, not read: the update reads the device once, at its end
         self.lrs.append(lr.detach().clone() if torch.is_tensor(lr) else float(lr))
@@ -284,7 +285,7 @@ class UpdateWatch:
         import torch
 
         alg, actor = self.alg, self.alg.actor
-        if hasattr(alg, "step_rates"):  # a captured update: replays run no Python hook, the step records its rate
+        if self._rates_of_alg:
             self.lrs = alg.step_rates().double().tolist()
         elif self.lrs and torch.is_tensor(self.lrs[0]):
             self.lrs = torch.stack(self.lrs).double().tolist()

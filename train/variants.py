@@ -28,9 +28,6 @@ IGNORED_KEYS = frozenset({
 """Config keys that differ between seeds of one set-up, or say where a run logs and how it picks and
 checks checkpoints (the quick evaluations behind ``best.pt``), not what its policy learns from."""
 
-_ABSENT = "(unset)"
-
-
 def _flatten(d: dict, prefix: str = "") -> dict:
     out = {}
     for k, v in d.items():
@@ -74,7 +71,7 @@ def run_variants(runs: dict) -> dict[str, str]:
     """``{run_dir: summary}`` -> ``{run_dir: label}``: the settings that tell the run apart from the other
     runs of its (object, mode, method), as ``key=value`` text; ``""`` where every run of the group agrees
     (seeds of one set-up). A run without ``config.json`` among runs that have one is labelled
-    ``no config.json`` (its set-up is unknown, so it is not taken for a seed of theirs)."""
+    ``config.json=absent`` (its set-up is unknown, so it is not taken for a seed of theirs)."""
     entries = []
     for d, s in runs.items():
         cfg = _config_of(pathlib.Path(d))
@@ -84,8 +81,8 @@ def run_variants(runs: dict) -> dict[str, str]:
     for group in {g for _, g, _, _ in entries}:
         members = [e for e in entries if e[1] == group]
         known = [e[2] for e in members if e[2] is not None]
-        keys = sorted({k for c in known for k in c})
-        differ = [k for k in keys if len({json.dumps(c.get(k, _ABSENT), sort_keys=True) for c in known}) > 1]
+        keys = sorted(known[0]) if known else []  # read_config fills every field: each known config has them all
+        differ = [k for k in keys if len({json.dumps(c[k], sort_keys=True) for c in known}) > 1]
         mixed_cfg = len(known) not in (0, len(members))
         mixed_eval = len({e[3] for e in members}) > 1
         for d, _, cfg, over in members:
@@ -93,7 +90,7 @@ def run_variants(runs: dict) -> dict[str, str]:
             if cfg is None and mixed_cfg:
                 parts["config.json"] = "absent"
             elif cfg is not None:
-                parts.update({_short(k): _fmt(cfg.get(k, _ABSENT)) for k in differ})
+                parts.update({_short(k): _fmt(cfg[k]) for k in differ})
             if mixed_eval:
                 parts["eval --set"] = " ".join(over) if over else "none"
             labels[d] = variant_label(parts)
