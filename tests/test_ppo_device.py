@@ -90,7 +90,10 @@ def test_device_update_is_rsl_rl_update(desired_kl, cls):
             dev.actor.load_state_dict(ref.actor.state_dict())  # the normalizers, moved by the first update
             dev.critic.load_state_dict(ref.critic.state_dict())
         out_ref, w_ref = _update(ref, watch_ref, seed + 10 + k)
+        rng_ref = torch.get_rng_state()
         out_dev, w_dev = _update(dev, watch_dev, seed + 10 + k)
+        # DevicePPO draws the action sample rsl-rl draws and discards; CapturedPPO does not (a capture cannot)
+        assert torch.equal(torch.get_rng_state(), rng_ref) == (cls is DevicePPO)
         assert isinstance(dev.learning_rate, float)
         np.testing.assert_allclose(w_dev["lrs"], w_ref["lrs"], rtol=1e-6)
         np.testing.assert_allclose(dev.learning_rate, ref.learning_rate, rtol=1e-6)
@@ -179,6 +182,7 @@ def test_the_update_benchmark_runs_and_reports_both_updates(tmp_path):
     for key in ("max_weight_difference_after_one_update", "max_weight_difference_after_one_update_captured"):
         assert r[key] < 1e-3 * max(r["max_weight_change_of_one_update"], 1e-9) + 1e-6, key
     assert r["graph_captured"] is False, "on the CPU the captured update runs its step eagerly"
+    assert r["capture_error"] is None
     bad = subprocess.run([sys.executable, "tools/ppo_update_bench.py", "--device", "cpu", "--envs", "0"],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and "--envs must be >= 1" in bad.stderr
@@ -210,7 +214,11 @@ def test_the_captured_step_reads_nothing_back_to_the_host(monkeypatch):
     alg._buffers["idx"].copy_(torch.randperm(alg._buffers["n"])[:alg._buffers["mb"]])
     alg._buffers["k"].zero_()  # the update's start sets the rate slot
     alg.optimizer.zero_grad()
+    rng = torch.get_rng_state()
     alg._buffered_step()
     assert reads == [], f"host reads in the captured step: {reads}"
+    # nor a random draw: rsl-rl's discarded action sample (torch.normal checks std >= 0 with a host read
+    # inside ATen, where the counters above cannot see it; it broke the capture on an H100, 2026-12-24)
+    assert torch.equal(torch.get_rng_state(), rng), "the captured step draws random numbers"
     alg._finish(alg._buffers["sums"])  # the counter does see one: the update ends with its single read
     assert any(r.startswith("tolist at ppo_device.py") for r in reads), reads

@@ -98,15 +98,24 @@ def main(argv=None) -> int:
     p_start = params(ref)
     rollout = fill(ref)
     # one update of each from the same state: how far apart they end
-    for alg in algs.values():
+    capture_error = None
+    for label, alg in list(algs.items()):
         alg.storage = copy.deepcopy(rollout)
         torch.manual_seed(1)
-        alg.update()
+        try:
+            alg.update()
+        except Exception as e:  # noqa: BLE001 - a failed capture is this tool's finding; the others are still timed
+            if label != "capture_update":
+                raise
+            capture_error = f"{type(e).__name__}: {str(e).splitlines()[0]}"
+            print(f"capture_update failed: {capture_error}", file=sys.stderr)
+            del algs[label]
     p_ref = params(ref)
     diffs = {k: float((params(alg) - p_ref).abs().max()) for k, alg in algs.items() if k != "rsl_rl"}
+    diffs.setdefault("capture_update", float("nan"))
     moved = float((p_ref - p_start).abs().max())
     lrs = {k: float(alg.learning_rate) for k, alg in algs.items()}
-    captured = algs["capture_update"]._graph is not None
+    captured = "capture_update" in algs and algs["capture_update"]._graph is not None
 
     times = {}
     for label, alg in algs.items():
@@ -119,11 +128,14 @@ def main(argv=None) -> int:
             sync()
             t.append(time.perf_counter() - t0)
         times[label] = statistics.median(t[1:])
+    times.setdefault("capture_update", float("nan"))
+    lrs.setdefault("capture_update", float("nan"))
     name = torch.cuda.get_device_name(dev) if dev.type == "cuda" else "cpu"
     out = {"device": name, "torch": torch.__version__, "envs": a.envs, "steps": a.steps,
            "optimizer_steps_per_update": a.epochs * a.mini_batches, "repeats": a.repeats,
            "update_s": times, "ratio": times["rsl_rl"] / times["device_update"],
            "ratio_captured": times["rsl_rl"] / times["capture_update"], "graph_captured": captured,
+           "capture_error": capture_error,
            "max_weight_difference_after_one_update": diffs["device_update"],
            "max_weight_difference_after_one_update_captured": diffs["capture_update"],
            "max_weight_change_of_one_update": moved, "learning_rate_after_one_update": lrs}

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import torch
 from rsl_rl.algorithms import PPO
+from rsl_rl.models import MLPModel
 from torch import nn
 
 __all__ = ["CapturedPPO", "DevicePPO"]
@@ -95,8 +96,7 @@ class DevicePPO(PPO):
             with torch.no_grad():
                 batch.advantages = (batch.advantages - batch.advantages.mean()) / (batch.advantages.std() + 1e-8)
         with torch.amp.autocast(device_type=dev.type, enabled=self.use_mixed_precision, dtype=torch.bfloat16):
-            self.actor(batch.observations, masks=batch.masks, hidden_state=batch.hidden_states[0],
-                       stochastic_output=True)
+            self._actor_distribution(batch)
             actions_log_prob = self.actor.get_output_log_prob(batch.actions)
             values = self.critic(batch.observations, masks=batch.masks, hidden_state=batch.hidden_states[1])
             distribution_params = tuple(p[:original_batch_size] for p in self.actor.output_distribution_params)
@@ -128,6 +128,11 @@ class DevicePPO(PPO):
         nn.utils.clip_grad_norm_(self.critic.parameters(), self.max_grad_norm)
         self.optimizer.step()
         sums.add_(torch.stack([value_loss.detach(), surrogate_loss.detach(), entropy.detach().mean()]).double())
+
+    def _actor_distribution(self, batch) -> None:
+        """rsl-rl's ``self.actor(..., stochastic_output=True)``: the actor's distribution on ``batch``, and the
+        action sample rsl-rl draws and discards with it (so the random stream stays rsl-rl's)."""
+        self.actor(batch.observations, masks=batch.masks, hidden_state=batch.hidden_states[0], stochastic_output=True)
 
     def update(self) -> dict[str, float]:
         """rsl-rl 5.5.1's ``PPO.update`` for feed-forward models without RND or symmetry, on one GPU,
@@ -181,7 +186,10 @@ class CapturedPPO(DevicePPO):
       copy); the minibatch order is rsl-rl's (one ``randperm`` per update, the same split every epoch);
     - the observation normalizers' ``_std``, which rsl-rl's ``EmpiricalNormalization.update`` rebinds
       to a new tensor, is copied back into the captured one after every update;
-    - Adam runs fused and ``capturable`` (its step counts on the device).
+    - Adam runs fused and ``capturable`` (its step counts on the device);
+    - the step sets the actor's distribution without the action sample rsl-rl draws and discards:
+      ``torch.normal`` checks ``std >= 0`` with a host read, which a capture cannot hold (the H100 run of
+      2026-12-24 failed there). The update's weights are rsl-rl's; the random stream after it is not.
 
     The first update runs its first ``WARMUP`` steps eagerly on a side stream (as CUDA graph capture
     requires), captures the next one and replays from there; a change of the rollout's size recaptures.
@@ -196,9 +204,18 @@ class CapturedPPO(DevicePPO):
         if self.covered and (self.normalize_advantage_per_mini_batch or self.use_mixed_precision):
             raise ValueError("ppo.capture_update covers rsl-rl's update without per-minibatch advantage "
                              "normalization and without mixed precision")
+        if self.covered and not (isinstance(self.actor, MLPModel) and type(self.actor).forward is MLPModel.forward
+                                 and self.actor.distribution is not None):
+            raise ValueError("ppo.capture_update covers rsl-rl's MLPModel actor with a distribution, "
+                             f"not {type(self.actor).__name__}")
         self._graph = None
         self._buffers = None
         self._warm = 0
+
+    def _actor_distribution(self, batch) -> None:
+        """MLPModel's forward up to its distribution, without the discarded sample (see the class)."""
+        actor = self.actor
+        actor.distribution.update(actor.mlp(actor.get_latent(batch.observations, batch.masks, batch.hidden_states[0])))
 
     def _use_device_rate(self) -> None:
         super()._use_device_rate()
