@@ -188,25 +188,62 @@ def test_the_update_benchmark_runs_and_reports_both_updates(tmp_path):
     assert bad.returncode == 2 and "--envs must be >= 1" in bad.stderr
 
 
+class _HostReadingOps(torch.overrides.TorchFunctionMode):
+    """Records the torch calls that read a CUDA tensor back to the host inside ATen, which the Python-level
+    counters cannot see: an output sized by the data (nonzero, masked_select, unique, boolean indexing,
+    repeat_interleave without output_size), a value check (normal's std >= 0, multinomial's
+    probabilities), or a Python bool (equal, allclose)."""
+
+    SIZED_BY_DATA = {torch.nonzero, torch.Tensor.nonzero, torch.argwhere, torch.masked_select,
+                     torch.Tensor.masked_select, torch.unique, torch.Tensor.unique, torch.unique_consecutive,
+                     torch.bincount, torch.Tensor.bincount}
+    CHECKED = {torch.normal, torch.multinomial, torch.Tensor.multinomial, torch.equal, torch.allclose,
+               torch.Tensor.allclose}
+    INDEXING = {torch.Tensor.__getitem__, torch.Tensor.__setitem__, torch.Tensor.index_put_, torch.Tensor.index_put}
+
+    def __init__(self):
+        super().__init__()
+        self.seen = []
+
+    def __torch_function__(self, func, types, args=(), kwargs=None):
+        kwargs = kwargs or {}
+        if func in self.SIZED_BY_DATA or func in self.CHECKED:
+            self.seen.append(getattr(func, "__name__", str(func)))
+        elif func in (torch.repeat_interleave, torch.Tensor.repeat_interleave) and kwargs.get("output_size") is None:
+            self.seen.append("repeat_interleave without output_size")
+        elif func in self.INDEXING and len(args) > 1:
+            keys = args[1] if isinstance(args[1], (tuple, list)) else (args[1],)
+            if any(torch.is_tensor(k) and k.dtype == torch.bool for k in keys):
+                self.seen.append(f"{func.__name__} with a boolean mask")
+        return func(*args, **kwargs)
+
+
 def test_the_captured_step_reads_nothing_back_to_the_host(monkeypatch):
     """A CUDA graph cannot hold a host read: CapturedPPO's step (what it captures) makes none. On the CPU
-    the step runs eagerly, so every tensor method that would synchronize a GPU is counted around it."""
+    the step runs eagerly, so every tensor method that would synchronize a GPU is counted around it, and
+    every torch op that reads the host inside ATen (``_HostReadingOps``) is recorded while it runs."""
     import sys
 
     seed = int(np.random.SeedSequence().entropy % 2**31)
     _, alg = _pair(0.01, seed, CapturedPPO)
     _update(alg, UpdateWatch(alg), seed)  # buffers allocated, the step run once
     alg._fill_buffers()  # a fresh rollout's copy into them is device work too
-    reads = []
+    reads, inside = [], []
 
     def counted(name, real):
         def read(self, *a, **k):
+            if inside:  # _HostReadingOps dispatching this same read: counted once, by its caller
+                return real(self, *a, **k)
             f = sys._getframe(1)
             # torch.optim's _get_value: the CPU's single-tensor Adam reads its step counts (host tensors);
             # fused, capturable Adam on CUDA keeps them on the device, so those reads are not the captured step's
             if not f.f_code.co_filename.endswith("torch/optim/optimizer.py"):
                 reads.append(f"{name} at {f.f_code.co_filename.split('/')[-1]}:{f.f_lineno}")
-            return real(self, *a, **k)
+            inside.append(name)
+            try:
+                return real(self, *a, **k)
+            finally:
+                inside.pop()
         return read
 
     for name in ("item", "cpu", "numpy", "tolist", "nonzero", "__bool__", "__int__", "__float__"):
@@ -215,10 +252,12 @@ def test_the_captured_step_reads_nothing_back_to_the_host(monkeypatch):
     alg._buffers["k"].zero_()  # the update's start sets the rate slot
     alg.optimizer.zero_grad()
     rng = torch.get_rng_state()
-    alg._buffered_step()
+    with _HostReadingOps() as ops:
+        alg._buffered_step()
     assert reads == [], f"host reads in the captured step: {reads}"
+    assert ops.seen == [], f"ops that read the host inside ATen on a GPU, in the captured step: {ops.seen}"
     # nor a random draw: rsl-rl's discarded action sample (torch.normal checks std >= 0 with a host read
-    # inside ATen, where the counters above cannot see it; it broke the capture on an H100, 2026-12-24)
+    # inside ATen, which only _HostReadingOps sees; it broke the capture on an H100, 2026-12-24)
     assert torch.equal(torch.get_rng_state(), rng), "the captured step draws random numbers"
     alg._finish(alg._buffers["sums"])  # the counter does see one: the update ends with its single read
     assert any(r.startswith("tolist at ppo_device.py") for r in reads), reads
