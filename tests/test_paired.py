@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import pathlib
+import re
 
 import numpy as np
 import pytest
@@ -214,3 +215,51 @@ def test_compare_tells_agents_scored_in_other_set_ups_apart(tmp_path, capsys, mo
     assert main(["compare", str(short), str(plain), "--out", str(tmp_path / "a.png")]) == 0
     assert legends[-1] == ["zero (eval --set=termination.episode_length_s=1.0)",
                            "zero (eval --set=termination.episode_length_s=1.5)"]
+
+
+def _write_progress(d: pathlib.Path, minutes: float, iterations: int = 4):
+    """A progress.csv of ``iterations`` rows ending at ``minutes`` of wall time, 1000 env-steps/s."""
+    per = minutes * 60.0 / iterations
+    lines = ["iteration,wall_s,steps_per_s,collect_s,learn_s"]
+    lines += [f"{i},{per * (i + 1):.2f},1000.0,{per * 0.8:.4f},{per * 0.2:.4f}" for i in range(iterations)]
+    (d / "progress.csv").write_text("\n".join(lines) + "\n")
+
+
+def test_compare_tells_runs_trained_for_other_wall_times_apart(tmp_path, capsys, monkeypatch):
+    """`--max-minutes` is not in config.json, so a 3.5- and an 8-minute run of one set-up read as seeds of
+    it: compare reads each run's budget from its progress.csv, gives runs of one method more than 10 %
+    apart a bar per budget, prints the budget of every run, and notes a plot whose bars are not at one
+    budget; runs within 10 % (8.0 and 8.6 min) stay seeds of one bar."""
+    import matplotlib.figure
+
+    legends, heights = [], []
+    real = matplotlib.figure.Figure.savefig
+
+    def keep(fig, *a, **k):
+        legends.append([t.get_text() for t in (fig.legends[0] if fig.legends else fig.axes[0].get_legend()).get_texts()])
+        heights.append([round(p.get_height(), 6) for p in fig.axes[0].patches])
+        return real(fig, *a, **k)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", keep)
+    rng = np.random.default_rng()
+    clips = ["c0", "c1"]
+    minutes = {"short0": 3.5, "short1": 3.6, "long0": 8.0, "long1": 8.6, "rl0": 3.5}
+    sc = {n: rng.uniform(0.2, 0.9, (2, 2)) for n in minutes}
+    runs = {}
+    for k, (n, m) in enumerate(minutes.items()):
+        runs[n] = _write_run(tmp_path / n, sc[n], clips, "rl" if n.startswith("rl") else "robotmover", [], seed=k)
+        _write_progress(tmp_path / n, m)
+    assert main(["compare", *runs.values(), "--out", str(tmp_path / "b.png")]) == 0
+    out = capsys.readouterr().out
+    assert legends[-1] == ["RobotMover (trained 3.5-3.6 min)", "RobotMover (trained 8.0-8.6 min)", "RL"]
+    mean = lambda *n: round(float(np.mean([sc[k].mean() for k in n])), 6)  # noqa: E731
+    assert heights[-1] == [mean("short0", "short1"), mean("long0", "long1"), mean("rl0")]
+    assert re.search(r"8\.6 min, 0\.5 M +long1  \[trained 8\.0-8\.6 min\]", out), out
+    assert "note: the chair sd runs trained for 3.5 to 8.6 minutes" in out
+    # one budget per method: no budget labels, no note; a run without progress.csv among timed ones is named
+    assert main(["compare", runs["short0"], runs["short1"], runs["rl0"], "--out", str(tmp_path / "c.png")]) == 0
+    out = capsys.readouterr().out
+    assert legends[-1] == ["RobotMover", "RL"] and "note:" not in out
+    (tmp_path / "short1" / "progress.csv").unlink()
+    assert main(["compare", runs["short0"], runs["short1"], "--out", str(tmp_path / "d.png")]) == 0
+    assert legends[-1] == ["RobotMover (trained 3.5 min)", "RobotMover (trained ?)"]

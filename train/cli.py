@@ -438,7 +438,7 @@ def _compare(args) -> int:
     from robotmover.files import check_writable
 
     from .plots import METHOD_LABEL, plot_comparison, plot_time_to_score
-    from .variants import run_variants
+    from .variants import BUDGET_TOLERANCE, budget_labels, run_variants, training_budget
 
     check_writable(args.out, what="--out", suffixes=IMAGE_SUFFIXES)
     if args.curves:
@@ -472,6 +472,9 @@ def _compare(args) -> int:
                           f"training-end summary.json (fewer clips, one seed) for {', '.join(only)}; run "
                           "`robotmover eval --checkpoint RUN` on those, or pass --allow-mixed")
     variants = run_variants(summaries)  # runs of one method trained (or scored) differently: a bar each
+    budgets = {d: training_budget(d) for d in summaries}
+    by_budget = budget_labels(summaries, budgets)  # and those trained for other wall times
+    variants = {d: ", ".join(x for x in (variants[d], by_budget[d]) if x) for d in summaries}
     rows = [(*row, variants[d]) for row, d in zip(rows, summaries)]  # a run given twice was refused above
     for o, m, meth, mean, *_, variant in rows:
         groups.setdefault((o, m), {}).setdefault((meth, variant), []).append(mean)
@@ -481,12 +484,23 @@ def _compare(args) -> int:
         # the quick evaluations run on the held-out clips, or on a validation set (TrainConfig.best_eval_demos)
         on = ", ".join(sorted("held-out clips" if q is None else f"validation set {q}" for q in quick_sets))
         curves = plot_time_to_score(progress, args.curves, title=f"quick-evaluation score during training ({on})")
+    def trained(d):
+        b = budgets[d]
+        return "-" if b is None else f"{b[0]:.1f} min, {b[1] / 1e6:.1f} M"
+
     print(f"{'object':<12} {'mode':<4} {'method':<11} {'score':>6} {'std':>6}  {'from':<12} {'clips x seeds':<13} "
-          f"{'iteration':>9}  run")
-    for o, m, meth, mean, std, src, size, name, it, variant in sorted(rows, key=lambda r: (*r[:3], r[9], *r[3:6])):
+          f"{'iteration':>9}  {'trained':<16} run")
+    order = sorted(zip(rows, summaries), key=lambda x: (*x[0][:3], x[0][9], *x[0][3:6]))
+    for (o, m, meth, mean, std, src, size, name, it, variant), d in order:
         print(f"{o:<12} {m:<4} {METHOD_LABEL.get(meth, meth):<11} {mean:6.3f} {std:6.3f}  {src:<12} {size:<13} "
-              f"{it:>9}  {name}" + (f"  [{variant}]" if variant else ""))
+              f"{it:>9}  {trained(d):<16} {name}" + (f"  [{variant}]" if variant else ""))
     print(f"scores from {' and '.join(sorted(sources))}" + (" (mixed: --allow-mixed)" if len(sources) > 1 else ""))
+    for o, m in sorted(groups):  # bars of one plot trained for other wall times: not the paper's equal budget
+        minutes = [budgets[d][0] for d, s in summaries.items()
+                   if (s["object"], s["mode"]) == (o, m) and budgets[d] is not None]
+        if minutes and max(minutes) > min(minutes) * BUDGET_TOLERANCE:
+            print(f"note: the {o} {m} runs trained for {min(minutes):.1f} to {max(minutes):.1f} minutes of wall "
+                  "time (progress.csv): its bars are not at one budget")
     if paired is not None:
         print(f"paired over {paired['clips']} clips x {paired['seeds']} seeds: run minus the reference "
               f"({' + '.join(pathlib.Path(n).name for n in paired['reference'])}: {paired['reference_mean']:.3f})")

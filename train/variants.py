@@ -17,7 +17,7 @@ import dataclasses
 import json
 import pathlib
 
-__all__ = ["IGNORED_KEYS", "run_variants", "variant_label"]
+__all__ = ["BUDGET_TOLERANCE", "IGNORED_KEYS", "budget_labels", "run_variants", "training_budget", "variant_label"]
 
 IGNORED_KEYS = frozenset({
     "env.seed",  # what tells seeds of one set-up apart
@@ -27,6 +27,10 @@ IGNORED_KEYS = frozenset({
 })
 """Config keys that differ between seeds of one set-up, or say where a run logs and how it picks and
 checks checkpoints (the quick evaluations behind ``best.pt``), not what its policy learns from."""
+
+BUDGET_TOLERANCE = 1.1
+"""Runs of one method whose training wall times differ by more than this factor are trained at different
+budgets (``--max-minutes`` is not in ``config.json``: the budget is read from ``progress.csv``)."""
 
 def _flatten(d: dict, prefix: str = "") -> dict:
     out = {}
@@ -94,4 +98,47 @@ def run_variants(runs: dict) -> dict[str, str]:
             if mixed_eval:
                 parts["eval --set"] = " ".join(over) if over else "none"
             labels[d] = variant_label(parts)
+    return labels
+
+
+def training_budget(run_dir) -> tuple[float, float] | None:
+    """(wall minutes, environment steps) of a run's training, from the last row of its ``progress.csv``
+    (cumulative over resumed calls); ``None`` for a folder without one (an ``eval --agent`` folder)."""
+    from .checkpoint import Run
+    from .plots import _env_steps
+
+    run = Run(pathlib.Path(run_dir))
+    rows = run.read_progress() if run.progress.is_file() else []
+    if not rows:
+        return None
+    return float(rows[-1]["wall_s"]) / 60.0, float(_env_steps(rows)[-1])
+
+
+def budget_labels(runs: dict, budgets: dict) -> dict[str, str]:
+    """``{run_dir: summary}``, ``{run_dir: training_budget or None}`` -> ``{run_dir: label}``: where the runs of
+    one (object, mode, method) trained for wall times more than :data:`BUDGET_TOLERANCE` apart (a 3.5- and
+    an 8-minute run of one set-up are not seeds of it), each run is labelled by its budget cluster
+    (``"trained 8.0-8.6 min"``: runs within the tolerance of a cluster's shortest share it; ``"trained ?"``
+    without a progress.csv); ``""`` where the group trained at one budget."""
+    labels = {d: "" for d in runs}
+    groups: dict = {}
+    for d, s in runs.items():
+        groups.setdefault((s["object"], s["mode"], s["method"]), []).append(d)
+    for members in groups.values():
+        timed = sorted((budgets[d][0], d) for d in members if budgets.get(d) is not None)
+        clusters: list[list] = []
+        for minutes, d in timed:
+            if not clusters or minutes > clusters[-1][0][0] * BUDGET_TOLERANCE:
+                clusters.append([])
+            clusters[-1].append((minutes, d))
+        untimed = [d for d in members if budgets.get(d) is None]
+        if len(clusters) + bool(untimed) <= 1:
+            continue
+        for c in clusters:
+            lo, hi = f"{c[0][0]:.1f}", f"{c[-1][0]:.1f}"
+            label = f"trained {lo} min" if lo == hi else f"trained {lo}-{hi} min"
+            for _, d in c:
+                labels[d] = label
+        for d in untimed:
+            labels[d] = "trained ?"
     return labels
