@@ -484,6 +484,7 @@ def _compare(args) -> int:
         # the quick evaluations run on the held-out clips, or on a validation set (TrainConfig.best_eval_demos)
         on = ", ".join(sorted("held-out clips" if q is None else f"validation set {q}" for q in quick_sets))
         curves = plot_time_to_score(progress, args.curves, title=f"quick-evaluation score during training ({on})")
+
     def trained(d):
         b = budgets[d]
         return "-" if b is None else f"{b[0]:.1f} min, {b[1] / 1e6:.1f} M"

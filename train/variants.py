@@ -32,6 +32,7 @@ BUDGET_TOLERANCE = 1.1
 """Runs of one method whose training wall times differ by more than this factor are trained at different
 budgets (``--max-minutes`` is not in ``config.json``: the budget is read from ``progress.csv``)."""
 
+
 def _flatten(d: dict, prefix: str = "") -> dict:
     out = {}
     for k, v in d.items():
