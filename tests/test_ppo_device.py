@@ -261,3 +261,25 @@ def test_the_captured_step_reads_nothing_back_to_the_host(monkeypatch):
     assert torch.equal(torch.get_rng_state(), rng), "the captured step draws random numbers"
     alg._finish(alg._buffers["sums"])  # the counter does see one: the update ends with its single read
     assert any(r.startswith("tolist at ppo_device.py") for r in reads), reads
+
+
+def test_the_capture_starts_with_no_autograd_graph_of_an_earlier_step_alive():
+    """Before its warm-up steps and its capture on a GPU, CapturedPPO drops the last eager step's autograd
+    graph (which the actor's distribution keeps alive through its mean): torch warns that gradient
+    accumulators kept from another stream synchronize a later backward, which can break the capture. On
+    the CPU: the step leaves a graph behind, the release takes it, and the next step runs as before."""
+    seed = int(np.random.SeedSequence().entropy % 2**31)
+    _, alg = _pair(0.01, seed, CapturedPPO)
+    _update(alg, UpdateWatch(alg), seed)  # buffers allocated (UpdateWatch's KL then reads the rollout, no graph)
+
+    def step():
+        alg._buffers["k"].zero_()
+        alg.optimizer.zero_grad()
+        alg._buffered_step()
+
+    step()
+    assert alg.actor.distribution._distribution.mean.grad_fn is not None, "an eager step leaves its graph alive"
+    alg._release_autograd_graph()
+    assert alg.actor.distribution._distribution is None
+    step()
+    assert torch.isfinite(alg._buffers["sums"]).all() and alg.actor.distribution._distribution is not None

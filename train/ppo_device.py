@@ -211,6 +211,16 @@ class CapturedPPO(DevicePPO):
         self._graph = None
         self._buffers = None
         self._warm = 0
+        self._side = None
+
+    def _release_autograd_graph(self) -> None:
+        """Drop the last eager step's autograd graph, which the actor's distribution keeps alive through its
+        mean. Alive, it keeps the parameters' gradient accumulators of the stream that step ran on, and
+        torch warns that a backward on another stream (the next warm-up step's, the capture's) then
+        synchronizes with it, which can break a capture; the next step sets a new distribution."""
+        dist = self.actor.distribution
+        if getattr(dist, "_distribution", None) is not None:
+            dist._distribution = None
 
     def _actor_distribution(self, batch) -> None:
         """MLPModel's forward up to its distribution, without the discarded sample (see the class)."""
@@ -285,14 +295,17 @@ class CapturedPPO(DevicePPO):
             return
         cur = torch.cuda.current_stream()
         if self._warm < self.WARMUP:  # eager steps on a side stream before the capture (CUDA graphs' rule)
-            side = torch.cuda.Stream()
-            side.wait_stream(cur)
-            with torch.cuda.stream(side):
+            if self._side is None:
+                self._side = torch.cuda.Stream()  # one for all warm-up steps, as torch's whole-network example
+            self._side.wait_stream(cur)
+            with torch.cuda.stream(self._side):
                 self.optimizer.zero_grad(set_to_none=True)
                 self._buffered_step()
-            cur.wait_stream(side)
+            cur.wait_stream(self._side)
+            self._release_autograd_graph()
             self._warm += 1
             return
+        self._release_autograd_graph()
         self.optimizer.zero_grad(set_to_none=True)  # the capture's backward allocates the gradients it replays into
         self._captured_std = [n._std for n in self._normalizers()]
         graph = torch.cuda.CUDAGraph()
