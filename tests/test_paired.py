@@ -263,3 +263,11 @@ def test_compare_tells_runs_trained_for_other_wall_times_apart(tmp_path, capsys,
     (tmp_path / "short1" / "progress.csv").unlink()
     assert main(["compare", runs["short0"], runs["short1"], "--out", str(tmp_path / "d.png")]) == 0
     assert legends[-1] == ["RobotMover (trained 3.5 min)", "RobotMover (trained ?)"]
+    # a progress.csv of other columns: its budget is unknown (no wall_s) or its steps are (no rates)
+    (tmp_path / "short1" / "progress.csv").write_text("iteration,mean_reward\n0,1.0\n")
+    (tmp_path / "long0" / "progress.csv").write_text("iteration,wall_s\n0,480.0\n")
+    capsys.readouterr()
+    assert main(["compare", runs["short0"], runs["short1"], runs["long0"], "--out", str(tmp_path / "e.png")]) == 0
+    out = capsys.readouterr().out
+    assert legends[-1] == ["RobotMover (trained 3.5 min)", "RobotMover (trained 8.0 min)", "RobotMover (trained ?)"]
+    assert re.search(r"8\.0 min, \? M +long0", out), out

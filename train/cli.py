@@ -487,7 +487,7 @@ def _compare(args) -> int:
 
     def trained(d):
         b = budgets[d]
-        return "-" if b is None else f"{b[0]:.1f} min, {b[1] / 1e6:.1f} M"
+        return "-" if b is None else f"{b[0]:.1f} min, " + (f"{b[1] / 1e6:.1f} M" if math.isfinite(b[1]) else "? M")
 
     print(f"{'object':<12} {'mode':<4} {'method':<11} {'score':>6} {'std':>6}  {'from':<12} {'clips x seeds':<13} "
           f"{'iteration':>9}  {'trained':<16} run")

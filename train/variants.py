@@ -104,15 +104,20 @@ def run_variants(runs: dict) -> dict[str, str]:
 
 def training_budget(run_dir) -> tuple[float, float] | None:
     """(wall minutes, environment steps) of a run's training, from the last row of its ``progress.csv``
-    (cumulative over resumed calls); ``None`` for a folder without one (an ``eval --agent`` folder)."""
+    (cumulative over resumed calls); ``None`` for a folder without one (an ``eval --agent`` folder) or
+    without a ``wall_s`` column; the steps are NaN where the file lacks the columns they come from."""
     from .checkpoint import Run
     from .plots import _env_steps
 
     run = Run(pathlib.Path(run_dir))
     rows = run.read_progress() if run.progress.is_file() else []
-    if not rows:
+    if not rows or "wall_s" not in rows[-1]:
         return None
-    return float(rows[-1]["wall_s"]) / 60.0, float(_env_steps(rows)[-1])
+    try:
+        steps = float(_env_steps(rows)[-1])
+    except KeyError:
+        steps = float("nan")
+    return float(rows[-1]["wall_s"]) / 60.0, steps
 
 
 def budget_labels(runs: dict, budgets: dict) -> dict[str, str]:
