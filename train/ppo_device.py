@@ -294,6 +294,7 @@ class CapturedPPO(DevicePPO):
             self._buffered_step()
             return
         cur = torch.cuda.current_stream()
+        self._release_autograd_graph()  # before every warm-up step and the capture
         if self._warm < self.WARMUP:  # eager steps on a side stream before the capture (CUDA graphs' rule)
             if self._side is None:
                 self._side = torch.cuda.Stream()  # one for all warm-up steps, as torch's whole-network example
@@ -302,10 +303,8 @@ class CapturedPPO(DevicePPO):
                 self.optimizer.zero_grad(set_to_none=True)
                 self._buffered_step()
             cur.wait_stream(self._side)
-            self._release_autograd_graph()
             self._warm += 1
             return
-        self._release_autograd_graph()
         self.optimizer.zero_grad(set_to_none=True)  # the capture's backward allocates the gradients it replays into
         self._captured_std = [n._std for n in self._normalizers()]
         graph = torch.cuda.CUDAGraph()
