@@ -217,11 +217,11 @@ def test_compare_tells_agents_scored_in_other_set_ups_apart(tmp_path, capsys, mo
                            "zero (eval --set=termination.episode_length_s=1.5)"]
 
 
-def _write_progress(d: pathlib.Path, minutes: float, iterations: int = 4):
-    """A progress.csv of ``iterations`` rows ending at ``minutes`` of wall time, 1000 env-steps/s."""
+def _write_progress(d: pathlib.Path, minutes: float, iterations: int = 4, rate: float = 1000.0):
+    """A progress.csv of ``iterations`` rows ending at ``minutes`` of wall time, ``rate`` env-steps/s."""
     per = minutes * 60.0 / iterations
     lines = ["iteration,wall_s,steps_per_s,collect_s,learn_s"]
-    lines += [f"{i},{per * (i + 1):.2f},1000.0,{per * 0.8:.4f},{per * 0.2:.4f}" for i in range(iterations)]
+    lines += [f"{i},{per * (i + 1):.2f},{rate},{per * 0.8:.4f},{per * 0.2:.4f}" for i in range(iterations)]
     (d / "progress.csv").write_text("\n".join(lines) + "\n")
 
 
@@ -251,18 +251,28 @@ def test_compare_tells_runs_trained_for_other_wall_times_apart(tmp_path, capsys,
         _write_progress(tmp_path / n, m)
     assert main(["compare", *runs.values(), "--out", str(tmp_path / "b.png")]) == 0
     out = capsys.readouterr().out
-    assert legends[-1] == ["RobotMover (trained 3.5-3.6 min)", "RobotMover (trained 8.0-8.6 min)", "RL"]
+    assert legends[-1] == ["RobotMover (trained 3.5-3.6 min, 0.2 M)", "RobotMover (trained 8.0-8.6 min, 0.5 M)", "RL"]
     mean = lambda *n: round(float(np.mean([sc[k].mean() for k in n])), 6)  # noqa: E731
     assert heights[-1] == [mean("short0", "short1"), mean("long0", "long1"), mean("rl0")]
-    assert re.search(r"8\.6 min, 0\.5 M +long1  \[trained 8\.0-8\.6 min\]", out), out
-    assert "note: the chair sd runs trained for 3.5 to 8.6 minutes" in out
+    assert re.search(r"8\.6 min, 0\.5 M +long1  \[trained 8\.0-8\.6 min, 0\.5 M\]", out), out
+    assert "note: the chair sd runs trained for 0.2 to 0.5 M env-steps and 3.5 to 8.6 minutes" in out
+    # one sample budget in less wall time (a faster card): a seed of the same bar, and a note that says so
+    fast = _write_run(tmp_path / "fast", sc["long0"], clips, "robotmover", [], seed=9)
+    _write_progress(tmp_path / "fast", 7.2, rate=1000.0 * 8.0 / 7.2)
+    assert main(["compare", runs["long0"], runs["long1"], fast, runs["short0"], "--out", str(tmp_path / "f.png")]) == 0
+    out = capsys.readouterr().out
+    assert legends[-1] == ["RobotMover (trained 3.5 min, 0.2 M)", "RobotMover (trained 7.2-8.6 min, 0.5 M)"], out
+    assert main(["compare", runs["long0"], fast, "--out", str(tmp_path / "g.png")]) == 0
+    out = capsys.readouterr().out
+    assert legends[-1] == ["RobotMover"]
+    assert "note: the chair sd runs trained for 0.5 to 0.5 M env-steps (one sample budget) in 7.2 to 8.0 minutes" in out
     # one budget per method: no budget labels, no note; a run without progress.csv among timed ones is named
     assert main(["compare", runs["short0"], runs["short1"], runs["rl0"], "--out", str(tmp_path / "c.png")]) == 0
     out = capsys.readouterr().out
     assert legends[-1] == ["RobotMover", "RL"] and "note:" not in out
     (tmp_path / "short1" / "progress.csv").unlink()
     assert main(["compare", runs["short0"], runs["short1"], "--out", str(tmp_path / "d.png")]) == 0
-    assert legends[-1] == ["RobotMover (trained 3.5 min)", "RobotMover (trained ?)"]
+    assert legends[-1] == ["RobotMover (trained 3.5 min, 0.2 M)", "RobotMover (trained ?)"]
     # a progress.csv of other columns: its budget is unknown (no wall_s) or its steps are (no rates)
     (tmp_path / "short1" / "progress.csv").write_text("iteration,mean_reward\n0,1.0\n")
     (tmp_path / "long0" / "progress.csv").write_text("iteration,wall_s\n0,480.0\n")

@@ -438,7 +438,7 @@ def _compare(args) -> int:
     from robotmover.files import check_writable
 
     from .plots import METHOD_LABEL, plot_comparison, plot_time_to_score
-    from .variants import BUDGET_TOLERANCE, budget_labels, run_variants, training_budget
+    from .variants import budget_labels, budget_note, run_variants, training_budget
 
     check_writable(args.out, what="--out", suffixes=IMAGE_SUFFIXES)
     if args.curves:
@@ -496,12 +496,8 @@ def _compare(args) -> int:
         print(f"{o:<12} {m:<4} {METHOD_LABEL.get(meth, meth):<11} {mean:6.3f} {std:6.3f}  {src:<12} {size:<13} "
               f"{it:>9}  {trained(d):<16} {name}" + (f"  [{variant}]" if variant else ""))
     print(f"scores from {' and '.join(sorted(sources))}" + (" (mixed: --allow-mixed)" if len(sources) > 1 else ""))
-    for o, m in sorted(groups):  # bars of one plot trained for other wall times: not the paper's equal budget
-        minutes = [budgets[d][0] for d, s in summaries.items()
-                   if (s["object"], s["mode"]) == (o, m) and budgets[d] is not None]
-        if minutes and max(minutes) > min(minutes) * BUDGET_TOLERANCE:
-            print(f"note: the {o} {m} runs trained for {min(minutes):.1f} to {max(minutes):.1f} minutes of wall "
-                  "time (progress.csv): its bars are not at one budget")
+    for line in budget_note(summaries, budgets):  # bars of one plot at other budgets: not the paper's comparison
+        print(line)
     if paired is not None:
         print(f"paired over {paired['clips']} clips x {paired['seeds']} seeds: run minus the reference "
               f"({' + '.join(pathlib.Path(n).name for n in paired['reference'])}: {paired['reference_mean']:.3f})")

@@ -15,9 +15,10 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import pathlib
 
-__all__ = ["BUDGET_TOLERANCE", "IGNORED_KEYS", "budget_labels", "run_variants", "training_budget", "variant_label"]
+__all__ = ["BUDGET_TOLERANCE", "IGNORED_KEYS", "budget_labels", "budget_note", "run_variants", "training_budget", "variant_label"]
 
 IGNORED_KEYS = frozenset({
     "env.seed",  # what tells seeds of one set-up apart
@@ -29,8 +30,9 @@ IGNORED_KEYS = frozenset({
 checks checkpoints (the quick evaluations behind ``best.pt``), not what its policy learns from."""
 
 BUDGET_TOLERANCE = 1.1
-"""Runs of one method whose training wall times differ by more than this factor are trained at different
-budgets (``--max-minutes`` is not in ``config.json``: the budget is read from ``progress.csv``)."""
+"""Runs of one method whose training environment steps (wall times where the steps are unknown) differ by
+more than this factor are trained at different budgets (``--max-minutes`` is not in ``config.json``: the
+budget is read from ``progress.csv``)."""
 
 
 def _flatten(d: dict, prefix: str = "") -> dict:
@@ -120,31 +122,77 @@ def training_budget(run_dir) -> tuple[float, float] | None:
     return float(rows[-1]["wall_s"]) / 60.0, steps
 
 
+def _same_budget(a: tuple[float, float], b: tuple[float, float]) -> bool:
+    """Two runs' ``training_budget`` agree: their environment steps within :data:`BUDGET_TOLERANCE` where
+    both are known (a run on a faster card trains the same samples in less wall time), else their wall
+    minutes."""
+    (ma, sa), (mb, sb) = a, b
+    if math.isfinite(sa) and math.isfinite(sb):
+        return max(sa, sb) <= min(sa, sb) * BUDGET_TOLERANCE
+    return max(ma, mb) <= min(ma, mb) * BUDGET_TOLERANCE
+
+
 def budget_labels(runs: dict, budgets: dict) -> dict[str, str]:
     """``{run_dir: summary}``, ``{run_dir: training_budget or None}`` -> ``{run_dir: label}``: where the runs of
-    one (object, mode, method) trained for wall times more than :data:`BUDGET_TOLERANCE` apart (a 3.5- and
-    an 8-minute run of one set-up are not seeds of it), each run is labelled by its budget cluster
-    (``"trained 8.0-8.6 min"``: runs within the tolerance of a cluster's shortest share it; ``"trained ?"``
-    without a progress.csv); ``""`` where the group trained at one budget."""
+    one (object, mode, method) trained for budgets more than :data:`BUDGET_TOLERANCE` apart (a 3.5- and an
+    8-minute run of one set-up are not seeds of it), each run is labelled by its budget cluster
+    (``"trained 8.0-8.6 min"``: runs within the tolerance of a cluster's smallest share it; ``"trained ?"``
+    without a progress.csv); ``""`` where the group trained at one budget. The budget is the environment
+    steps where every timed run of the group has them (runs of one sample budget on other cards are seeds
+    of one bar), the wall minutes otherwise."""
     labels = {d: "" for d in runs}
     groups: dict = {}
     for d, s in runs.items():
         groups.setdefault((s["object"], s["mode"], s["method"]), []).append(d)
     for members in groups.values():
-        timed = sorted((budgets[d][0], d) for d in members if budgets.get(d) is not None)
+        timed = [d for d in members if budgets.get(d) is not None]
+        by_steps = all(math.isfinite(budgets[d][1]) for d in timed)
+        timed.sort(key=lambda d: (budgets[d][1] if by_steps else budgets[d][0], d))
         clusters: list[list] = []
-        for minutes, d in timed:
-            if not clusters or minutes > clusters[-1][0][0] * BUDGET_TOLERANCE:
+        for d in timed:
+            if not clusters or not _same_budget(budgets[clusters[-1][0]], budgets[d]):
                 clusters.append([])
-            clusters[-1].append((minutes, d))
+            clusters[-1].append(d)
         untimed = [d for d in members if budgets.get(d) is None]
         if len(clusters) + bool(untimed) <= 1:
             continue
         for c in clusters:
-            lo, hi = f"{c[0][0]:.1f}", f"{c[-1][0]:.1f}"
+            minutes = sorted(budgets[d][0] for d in c)
+            lo, hi = f"{minutes[0]:.1f}", f"{minutes[-1]:.1f}"
             label = f"trained {lo} min" if lo == hi else f"trained {lo}-{hi} min"
-            for _, d in c:
+            if by_steps:
+                steps = sorted(budgets[d][1] / 1e6 for d in c)
+                slo, shi = f"{steps[0]:.1f}", f"{steps[-1]:.1f}"
+                label += f", {slo} M" if slo == shi else f", {slo}-{shi} M"
+            for d in c:
                 labels[d] = label
         for d in untimed:
             labels[d] = "trained ?"
     return labels
+
+
+def budget_note(runs: dict, budgets: dict) -> list[str]:
+    """One line per (object, mode) plot whose bars are not at one budget: its runs' environment steps (where
+    all are known) or wall minutes more than :data:`BUDGET_TOLERANCE` apart; where the steps agree and the
+    wall times do not (other cards or another throughput), a line that says so."""
+    notes = []
+    plots: dict = {}
+    for d, s in runs.items():
+        if budgets.get(d) is not None:
+            plots.setdefault((s["object"], s["mode"]), []).append(budgets[d])
+    for (o, m), b in sorted(plots.items()):
+        minutes = [x[0] for x in b]
+        steps = [x[1] for x in b]
+        wall_apart = max(minutes) > min(minutes) * BUDGET_TOLERANCE
+        wall = f"{min(minutes):.1f} to {max(minutes):.1f} minutes of wall time"
+        if all(math.isfinite(x) for x in steps):
+            sam = f"{min(steps) / 1e6:.1f} to {max(steps) / 1e6:.1f} M env-steps"
+            if max(steps) > min(steps) * BUDGET_TOLERANCE:
+                notes.append(f"note: the {o} {m} runs trained for {sam} and {wall} (progress.csv): "
+                             "its bars are not at one budget")
+            elif wall_apart:
+                notes.append(f"note: the {o} {m} runs trained for {sam} (one sample budget) in {wall} "
+                             "(progress.csv: other cards or another throughput)")
+        elif wall_apart:
+            notes.append(f"note: the {o} {m} runs trained for {wall} (progress.csv): its bars are not at one budget")
+    return notes
