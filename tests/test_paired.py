@@ -265,7 +265,17 @@ def test_compare_tells_runs_trained_for_other_wall_times_apart(tmp_path, capsys,
     assert main(["compare", runs["long0"], fast, "--out", str(tmp_path / "g.png")]) == 0
     out = capsys.readouterr().out
     assert legends[-1] == ["RobotMover"]
-    assert "note: the chair sd runs trained for 0.5 to 0.5 M env-steps (one sample budget) in 7.2 to 8.0 minutes" in out
+    assert ("note: the chair sd runs trained for 0.5 to 0.5 M env-steps and 7.2 to 8.0 minutes of wall time "
+            "(progress.csv): one sample budget, other wall times") in out
+    # one wall time on a slower machine (0.8x the steps): a seed of the same bar, no note
+    slow = _write_run(tmp_path / "slow", sc["short1"], clips, "robotmover", [], seed=8)
+    _write_progress(tmp_path / "slow", 3.5, rate=800.0)
+    assert main(["compare", runs["short0"], slow, "--out", str(tmp_path / "h.png")]) == 0
+    out = capsys.readouterr().out
+    assert legends[-1] == ["RobotMover"] and "note:" not in out, out
+    assert main(["compare", runs["short0"], slow, runs["long0"], "--out", str(tmp_path / "i.png")]) == 0
+    assert legends[-1] == ["RobotMover (trained 3.5 min, 0.2 M)", "RobotMover (trained 8.0 min, 0.5 M)"]
+    capsys.readouterr()
     # one budget per method: no budget labels, no note; a run without progress.csv among timed ones is named
     assert main(["compare", runs["short0"], runs["short1"], runs["rl0"], "--out", str(tmp_path / "c.png")]) == 0
     out = capsys.readouterr().out
@@ -279,5 +289,5 @@ def test_compare_tells_runs_trained_for_other_wall_times_apart(tmp_path, capsys,
     capsys.readouterr()
     assert main(["compare", runs["short0"], runs["short1"], runs["long0"], "--out", str(tmp_path / "e.png")]) == 0
     out = capsys.readouterr().out
-    assert legends[-1] == ["RobotMover (trained 3.5 min)", "RobotMover (trained 8.0 min)", "RobotMover (trained ?)"]
+    assert legends[-1] == ["RobotMover (trained 3.5 min, 0.2 M)", "RobotMover (trained 8.0 min)", "RobotMover (trained ?)"]
     assert re.search(r"8\.0 min, \? M +long0", out), out

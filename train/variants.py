@@ -30,9 +30,9 @@ IGNORED_KEYS = frozenset({
 checks checkpoints (the quick evaluations behind ``best.pt``), not what its policy learns from."""
 
 BUDGET_TOLERANCE = 1.1
-"""Runs of one method whose training environment steps (wall times where the steps are unknown) differ by
-more than this factor are trained at different budgets (``--max-minutes`` is not in ``config.json``: the
-budget is read from ``progress.csv``)."""
+"""Runs of one method whose training wall times and environment steps both differ by more than this factor
+are trained at different budgets (``--max-minutes`` is not in ``config.json``: the budget is read from
+``progress.csv``)."""
 
 
 def _flatten(d: dict, prefix: str = "") -> dict:
@@ -123,47 +123,53 @@ def training_budget(run_dir) -> tuple[float, float] | None:
 
 
 def _same_budget(a: tuple[float, float], b: tuple[float, float]) -> bool:
-    """Two runs' ``training_budget`` agree: their environment steps within :data:`BUDGET_TOLERANCE` where
-    both are known (a run on a faster card trains the same samples in less wall time), else their wall
-    minutes."""
+    """Two runs' ``training_budget`` agree: their wall minutes within :data:`BUDGET_TOLERANCE` (one
+    ``--max-minutes`` on machines of other throughput), or their environment steps where both are known
+    (one sample budget on a faster card)."""
     (ma, sa), (mb, sb) = a, b
-    if math.isfinite(sa) and math.isfinite(sb):
-        return max(sa, sb) <= min(sa, sb) * BUDGET_TOLERANCE
-    return max(ma, mb) <= min(ma, mb) * BUDGET_TOLERANCE
+    if max(ma, mb) <= min(ma, mb) * BUDGET_TOLERANCE:
+        return True
+    return math.isfinite(sa) and math.isfinite(sb) and max(sa, sb) <= min(sa, sb) * BUDGET_TOLERANCE
+
+
+def _budget_clusters(members: list, budgets: dict) -> list[list]:
+    """The runs (with a budget) in groups that share one: a run joins every group it shares a budget with
+    any member of (single linkage), in the order of their wall minutes."""
+    clusters: list[list] = []
+    for d in sorted(members, key=lambda d: (budgets[d][0], d)):
+        joined = [c for c in clusters if any(_same_budget(budgets[d], budgets[e]) for e in c)]
+        merged = [x for c in joined for x in c] + [d]
+        clusters = [c for c in clusters if c not in joined] + [merged]
+    return sorted(clusters, key=lambda c: min(budgets[d][0] for d in c))
+
+
+def _range(values: list[float], fmt: str) -> str:
+    lo, hi = fmt.format(min(values)), fmt.format(max(values))
+    return lo if lo == hi else f"{lo}-{hi}"
 
 
 def budget_labels(runs: dict, budgets: dict) -> dict[str, str]:
     """``{run_dir: summary}``, ``{run_dir: training_budget or None}`` -> ``{run_dir: label}``: where the runs of
-    one (object, mode, method) trained for budgets more than :data:`BUDGET_TOLERANCE` apart (a 3.5- and an
-    8-minute run of one set-up are not seeds of it), each run is labelled by its budget cluster
-    (``"trained 8.0-8.6 min"``: runs within the tolerance of a cluster's smallest share it; ``"trained ?"``
-    without a progress.csv); ``""`` where the group trained at one budget. The budget is the environment
-    steps where every timed run of the group has them (runs of one sample budget on other cards are seeds
-    of one bar), the wall minutes otherwise."""
+    one (object, mode, method) trained at other budgets (a 3.5- and an 8-minute run of one set-up are not
+    seeds of it), each run is labelled by its budget group (``"trained 8.0-8.6 min, 48.4-52.1 M"``;
+    ``"trained ?"`` without a progress.csv); ``""`` where the group trained at one budget. Two runs share
+    a budget when their wall minutes or their environment steps are within :data:`BUDGET_TOLERANCE`
+    (``_same_budget``): the same ``--max-minutes`` on a slower machine, or the same samples on a faster
+    card, are seeds of one bar."""
     labels = {d: "" for d in runs}
     groups: dict = {}
     for d, s in runs.items():
         groups.setdefault((s["object"], s["mode"], s["method"]), []).append(d)
     for members in groups.values():
-        timed = [d for d in members if budgets.get(d) is not None]
-        by_steps = all(math.isfinite(budgets[d][1]) for d in timed)
-        timed.sort(key=lambda d: (budgets[d][1] if by_steps else budgets[d][0], d))
-        clusters: list[list] = []
-        for d in timed:
-            if not clusters or not _same_budget(budgets[clusters[-1][0]], budgets[d]):
-                clusters.append([])
-            clusters[-1].append(d)
+        clusters = _budget_clusters([d for d in members if budgets.get(d) is not None], budgets)
         untimed = [d for d in members if budgets.get(d) is None]
         if len(clusters) + bool(untimed) <= 1:
             continue
         for c in clusters:
-            minutes = sorted(budgets[d][0] for d in c)
-            lo, hi = f"{minutes[0]:.1f}", f"{minutes[-1]:.1f}"
-            label = f"trained {lo} min" if lo == hi else f"trained {lo}-{hi} min"
-            if by_steps:
-                steps = sorted(budgets[d][1] / 1e6 for d in c)
-                slo, shi = f"{steps[0]:.1f}", f"{steps[-1]:.1f}"
-                label += f", {slo} M" if slo == shi else f", {slo}-{shi} M"
+            label = f"trained {_range([budgets[d][0] for d in c], '{:.1f}')} min"
+            steps = [budgets[d][1] / 1e6 for d in c]
+            if all(math.isfinite(x) for x in steps):
+                label += f", {_range(steps, '{:.1f}')} M"
             for d in c:
                 labels[d] = label
         for d in untimed:
@@ -172,27 +178,24 @@ def budget_labels(runs: dict, budgets: dict) -> dict[str, str]:
 
 
 def budget_note(runs: dict, budgets: dict) -> list[str]:
-    """One line per (object, mode) plot whose bars are not at one budget: its runs' environment steps (where
-    all are known) or wall minutes more than :data:`BUDGET_TOLERANCE` apart; where the steps agree and the
-    wall times do not (other cards or another throughput), a line that says so."""
+    """One line per (object, mode) plot whose bars are not at one budget (its runs fall in more than one
+    group of ``_budget_clusters``), or whose runs share one by their environment steps while their wall
+    times are more than :data:`BUDGET_TOLERANCE` apart (other cards), naming the ranges."""
     notes = []
     plots: dict = {}
     for d, s in runs.items():
         if budgets.get(d) is not None:
-            plots.setdefault((s["object"], s["mode"]), []).append(budgets[d])
-    for (o, m), b in sorted(plots.items()):
-        minutes = [x[0] for x in b]
-        steps = [x[1] for x in b]
-        wall_apart = max(minutes) > min(minutes) * BUDGET_TOLERANCE
+            plots.setdefault((s["object"], s["mode"]), []).append(d)
+    for (o, m), members in sorted(plots.items()):
+        minutes = [budgets[d][0] for d in members]
+        steps = [budgets[d][1] for d in members]
         wall = f"{min(minutes):.1f} to {max(minutes):.1f} minutes of wall time"
-        if all(math.isfinite(x) for x in steps):
-            sam = f"{min(steps) / 1e6:.1f} to {max(steps) / 1e6:.1f} M env-steps"
-            if max(steps) > min(steps) * BUDGET_TOLERANCE:
-                notes.append(f"note: the {o} {m} runs trained for {sam} and {wall} (progress.csv): "
-                             "its bars are not at one budget")
-            elif wall_apart:
-                notes.append(f"note: the {o} {m} runs trained for {sam} (one sample budget) in {wall} "
-                             "(progress.csv: other cards or another throughput)")
-        elif wall_apart:
-            notes.append(f"note: the {o} {m} runs trained for {wall} (progress.csv): its bars are not at one budget")
+        sam = (f"{min(steps) / 1e6:.1f} to {max(steps) / 1e6:.1f} M env-steps and "
+               if all(math.isfinite(x) for x in steps) else "")
+        if len(_budget_clusters(members, budgets)) > 1:
+            notes.append(f"note: the {o} {m} runs trained for {sam}{wall} (progress.csv): its bars are not at "
+                         "one budget")
+        elif max(minutes) > min(minutes) * BUDGET_TOLERANCE:
+            notes.append(f"note: the {o} {m} runs trained for {sam}{wall} (progress.csv): one sample budget, "
+                         "other wall times (other cards or another throughput)")
     return notes
