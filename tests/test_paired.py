@@ -184,9 +184,9 @@ def test_compare_gives_each_set_up_variant_of_a_method_its_own_bar(tmp_path, cap
     mean = lambda *n: np.mean([sc[k].mean() for k in n])  # noqa: E731
     assert heights[-1] == [round(mean("rm0", "rm1"), 6), round(mean("bare"), 6), round(mean("rl0", "rl1"), 6),
                            round(mean("gate0"), 6)], "each bar the mean of its own variant's runs"
-    assert errors[-1] == pytest.approx([np.std([sc["rm0"].mean(), sc["rm1"].mean()], ddof=1), 0.0,
-                                        np.std([sc["rl0"].mean(), sc["rl1"].mean()], ddof=1), 0.0]), \
-        "error bars: the runs' sample std, as the results tables give it"
+    assert errors[-1] == pytest.approx([np.std([sc["rm0"].mean(), sc["rm1"].mean()], ddof=1),
+                                        np.std([sc["rl0"].mean(), sc["rl1"].mean()], ddof=1)]), \
+        "error bars: the runs' sample std, as the results tables give it; none on the one-run bars"
     assert "gate0  [reward.gate_baselines=True]" in out and "rl1  [reward.gate_baselines=False]" in out
     assert "rm1  [" not in out, "seeds of one set-up carry no variant"
     # the same run twice would count twice in its bar's mean: refused by name
@@ -232,12 +232,14 @@ def test_compare_tells_runs_trained_for_other_wall_times_apart(tmp_path, capsys,
     budget; runs within 10 % (8.0 and 8.6 min) stay seeds of one bar."""
     import matplotlib.figure
 
-    legends, heights = [], []
+    legends, heights, counts, errorbars = [], [], [], []
     real = matplotlib.figure.Figure.savefig
 
     def keep(fig, *a, **k):
         legends.append([t.get_text() for t in (fig.legends[0] if fig.legends else fig.axes[0].get_legend()).get_texts()])
         heights.append([round(p.get_height(), 6) for p in fig.axes[0].patches])
+        counts.append([t.get_text() for t in fig.axes[0].texts])
+        errorbars.append(sum(len(c.get_segments()) for c in fig.axes[0].collections))
         return real(fig, *a, **k)
 
     monkeypatch.setattr(matplotlib.figure.Figure, "savefig", keep)
@@ -254,6 +256,8 @@ def test_compare_tells_runs_trained_for_other_wall_times_apart(tmp_path, capsys,
     assert legends[-1] == ["RobotMover (trained 3.5-3.6 min, 0.2 M)", "RobotMover (trained 8.0-8.6 min, 0.5 M)", "RL"]
     mean = lambda *n: round(float(np.mean([sc[k].mean() for k in n])), 6)  # noqa: E731
     assert heights[-1] == [mean("short0", "short1"), mean("long0", "long1"), mean("rl0")]
+    # each bar names its number of runs; the one-run bar has no error bar (its seed spread is unmeasured)
+    assert counts[-1] == ["n=2", "n=2", "n=1"] and errorbars[-1] == 2
     assert re.search(r"8\.6 min, 0\.5 M +long1  \[trained 8\.0-8\.6 min, 0\.5 M\]", out), out
     assert "note: the chair sd runs trained for 0.2 to 0.5 M env-steps and 3.5 to 8.6 minutes" in out
     # one sample budget in less wall time (a faster card): a seed of the same bar, and a note that says so

@@ -62,3 +62,26 @@ def test_evaluation_plot_title_has_mean_plus_minus_std(tmp_path, monkeypatch):
     bars = ax.patches
     assert len(bars) == 3 and bars[0].get_width() == pytest.approx(0.7)
     assert sum(len(c.get_offsets()) for c in ax.collections if hasattr(c, "get_offsets")) >= 6, "every episode drawn"
+
+
+def test_time_to_score_draws_no_two_runs_alike(tmp_path, monkeypatch):
+    """Past ten runs matplotlib's default cycle repeats its colours (the twelfth and thirteenth sessions'
+    11-run comparison drew two runs in one blue): every run gets its own colour and line style."""
+    import matplotlib.figure
+
+    from robotmover.train.plots import plot_time_to_score
+
+    looks = []
+    real = matplotlib.figure.Figure.savefig
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", lambda fig, *a, **k: (looks.append(
+        [(l.get_color() if isinstance(l.get_color(), str) else tuple(l.get_color()), l.get_linestyle())
+         for l in fig.axes[0].get_lines()]), real(fig, *a, **k))[1])
+    rng = np.random.default_rng()
+    runs = {}
+    for n in range(23):
+        rows = [{"iteration": i, "wall_s": 10.0 * (i + 1), "steps_per_s": 1000.0, "collect_s": 8.0, "learn_s": 2.0,
+                 "eval_score": float(rng.uniform()) if i % 2 else float("nan")} for i in range(6)]
+        runs[f"run{n}"] = rows
+    for count in (3, 11, 23):
+        plot_time_to_score(dict(list(runs.items())[:count]), tmp_path / f"t{count}.png")
+        assert len(looks[-1]) == count and len(set(looks[-1])) == count, looks[-1]

@@ -116,15 +116,19 @@ def plot_time_to_score(runs: dict[str, list[dict]], out, *, title: str = "") -> 
     plt = _plt()
     out = pathlib.Path(out)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True, constrained_layout=True)
-    for label, rows in runs.items():
+    # no two runs drawn alike: tab10 (tab20 past ten runs), then the line styles, before a look repeats
+    colors = plt.get_cmap("tab10" if len(runs) <= 10 else "tab20").colors
+    styles = ("-", "--", ":", "-.")
+    for n, (label, rows) in enumerate(runs.items()):
         held = held_out_rows(rows)
         if not held.any():
             raise ValueError(f"{label}: its progress.csv has no held-out evaluation (eval_score) to plot")
         idx = np.flatnonzero(held)
         score = [rows[j]["eval_score"] for j in idx]
         steps, wall = _env_steps(rows)[idx], np.array([rows[j]["wall_s"] for j in idx]) / 60.0
-        line, = axes[0].plot(steps, score, "o-", ms=3, label=label)
-        axes[1].plot(wall, score, "o-", ms=3, color=line.get_color())
+        look = dict(color=colors[n % len(colors)], ls=styles[(n // len(colors)) % len(styles)], marker="o", ms=3)
+        axes[0].plot(steps, score, label=label, **look)
+        axes[1].plot(wall, score, **look)
     axes[0].set_xlabel("environment steps")
     axes[1].set_xlabel("wall time [min]")
     axes[0].set_ylabel("tracking score, quick evaluation")
@@ -175,7 +179,8 @@ METHOD_LABEL = {m.name: m.label for m in METHODS.values()}  # the method table's
 
 def plot_comparison(groups: dict, out) -> pathlib.Path:
     """Bars of tracking score per (object, mode), one bar per method and set-up variant: mean and sample
-    std (n - 1) over runs.
+    std (n - 1) over runs, the number of runs written above each bar (a bar of one run has no error bar:
+    its spread over training seeds is not measured, not zero).
 
     ``groups`` maps (object, mode) -> (method, variant) -> list of per-run mean scores (``variant`` from
     :func:`robotmover.train.variants.run_variants`, ``""`` for a method's only set-up); a variant's bar is
@@ -192,14 +197,21 @@ def plot_comparison(groups: dict, out) -> pathlib.Path:
     fig, ax = plt.subplots(figsize=(max(6, 2.2 * len(keys)), 4 + (0.22 * len(bars) if long else 0)),
                            constrained_layout=True)
     for j, (bar, label) in enumerate(zip(bars, labels)):
-        xs, ys, es = [], [], []
+        xs, ys, es, ns = [], [], [], []
         for i, k in enumerate(keys):
             v = groups[k].get(bar)
             if v:
                 xs.append(i + (j - (len(bars) - 1) / 2) * width)
                 ys.append(np.mean(v))
                 es.append(np.std(v, ddof=1) if len(v) > 1 else 0.0)  # the seeds' sample std, as the tables give
-        ax.bar(xs, ys, width=width, yerr=es, capsize=3, label=label)
+                ns.append(len(v))
+        ax.bar(xs, ys, width=width, label=label)
+        multi = [i for i, n in enumerate(ns) if n > 1]
+        if multi:
+            ax.errorbar([xs[i] for i in multi], [ys[i] for i in multi], yerr=[es[i] for i in multi],
+                        fmt="none", ecolor="black", capsize=3)
+        for x, y, e, n in zip(xs, ys, es, ns):
+            ax.text(x, min(y + e, 1.0) + 0.01, f"n={n}", ha="center", va="bottom", fontsize=7)
     ax.set_xticks(range(len(keys)), [f"{o} {md.upper()}" for o, md in keys])
     ax.set_ylim(0, 1)
     ax.set_ylabel("tracking score")
