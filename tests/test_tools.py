@@ -452,8 +452,33 @@ def test_gap_probe_scores_the_policy_against_the_feed_forward_tracker_on_the_sam
         assert set(row["reward"]) == {"robotmover", "rl", "rl_ee", "rl_ik", "rl_ig"}
         assert abs(row["reward"][r["method"]] - row["env_reward"]) < 1e-5 * max(1.0, abs(row["env_reward"]))
         assert row["terms"]["track"] > 0.0 and row["reward"]["rl"] != row["reward"]["robotmover"]
+        e = row["errors"]  # the tracking score's errors per live step
+        assert set(e) == set(gap.ERRORS) and min(e.values()) >= 0.0
+        assert max(e["along_m"], e["across_m"]) <= e["position_m"] <= e["along_m"] + e["across_m"] + 1e-12
     with pytest.raises(ValueError, match="unknown rollout"):
         gap.probe(ckpt, rows=("policy", "arm"))
+
+
+def test_gap_probe_pose_errors_split_the_offset_along_and_across_the_reference_chair():
+    """tools/gap_probe.py `_pose_errors` against float64 numbers built the other way round: a chair placed
+    at (along, across) in the reference chair's own frame and turned by dpsi from it, fresh random."""
+    gap = _load("gap_probe")
+    rng = np.random.default_rng()
+    W, B, ob = 6, 4, 2
+    psi_h = rng.uniform(-np.pi, np.pi, W)
+    along, across = rng.uniform(-0.5, 0.5, W), rng.uniform(-0.5, 0.5, W)
+    dpsi = rng.uniform(-3.0, 3.0, W)
+    ref_pos = np.concatenate([rng.uniform(-3, 3, (W, 2)), rng.uniform(0, 1, (W, 1))], axis=1)
+    c, s_ = np.cos(psi_h), np.sin(psi_h)
+    pos = ref_pos[:, :2] + np.stack([c * along - s_ * across, s_ * along + c * across], axis=1)
+    yaw = lambda a: np.stack([np.zeros(W), np.zeros(W), np.sin(a / 2), np.cos(a / 2)], axis=1)  # noqa: E731 (x, y, z, w)
+    body_q = rng.normal(size=(W, B, 7))
+    body_q[:, ob, :2], body_q[:, ob, 2], body_q[:, ob, 3:] = pos, 0.4, yaw(psi_h + dpsi)
+    snap = {"body_q": body_q.astype(np.float32), "ref_obj_pos": ref_pos.astype(np.float32),
+            "ref_obj_quat": yaw(psi_h).astype(np.float32)}
+    got = gap._pose_errors(snap, ob)
+    want = np.stack([np.hypot(along, across), np.abs(dpsi), np.abs(along), np.abs(across)], axis=1)
+    assert got.shape == (W, 4) and np.allclose(got, want, atol=2e-5), (got, want)
 
 
 def test_cart_probe_splits_the_policy_into_base_and_arm_and_its_policy_row_is_robotmover_cart(tmp_path):

@@ -16,7 +16,8 @@ each world's first episode, a fresh env per rollout as `robotmover eval` makes):
 - ``policy_arm_ff_base``: the policy's arm and gripper, the feed-forward agent's base;
 - ``policy_base_arm_held``: the policy's base and gripper, the arm held at the grasp (zero arm action).
 
-Per rollout it also reports every method's per-step reward on its live steps, rebuilt from the same
+Per rollout it also reports the tracking score's two errors per live step (``||dxy||`` [m] and ``|dpsi|``
+[rad]; the position error also split along and across the reference chair's x axis), and every method's per-step reward on its live steps, rebuilt from the same
 steps' terms with each method's weights (``RewardConfig.term_weights``), and the task terms (``track``,
 ``imitation``, ``ee``, ...): whether the reward the policy was trained on pays the feed-forward tracker,
 or the policy's arm under the feed-forward base, more than the policy itself (then PPO is short of its
@@ -35,6 +36,27 @@ import argparse
 
 ROWS = ("feedforward", "policy", "policy_arm_ff_base", "policy_base_arm_held")
 BASE_COLUMNS = (("vx", 0), ("vy", 1), ("wz", 5))
+
+
+ERRORS = ("position_m", "heading_rad", "along_m", "across_m")
+"""Per live step, the chair against the reference: ``||dxy||`` and ``|dpsi|`` (the tracking score is
+``exp(-(||dxy|| + |dpsi|))``) and ``|dxy|`` split along and across the reference chair's own x axis (a
+sideways push moves the chair across it)."""
+
+
+def _pose_errors(snap: dict, object_body: int):
+    """``[W, 4]`` float64 of :data:`ERRORS` from an ``env.snapshot()``."""
+    import numpy as np
+
+    from robotmover.geometry import yaw_from_quat
+
+    q = snap["body_q"][:, object_body].astype(np.float64)
+    d = q[:, :2] - snap["ref_obj_pos"][:, :2].astype(np.float64)
+    psi_h = yaw_from_quat(snap["ref_obj_quat"].astype(np.float64))
+    dpsi = np.angle(np.exp(1j * (yaw_from_quat(q[:, 3:7]) - psi_h)))
+    c, s = np.cos(psi_h), np.sin(psi_h)
+    along, across = c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]
+    return np.stack([np.hypot(d[:, 0], d[:, 1]), np.abs(dpsi), np.abs(along), np.abs(across)], axis=1)
 
 
 def _column_stats(p, s) -> dict:
@@ -108,13 +130,19 @@ def probe(checkpoint, *, demos: str | None = None, split: str = "eval", clips: i
             act = ff if row == "feedforward" else mixed
 
             clip = eval_worlds(env.bank, clips, seeds, split)
-            lives, terms, paid = [], [], []
+            lives, terms, paid, errors = [], [], [], []
+            ob = env.index.object.body
 
             def on_step(a, d, live):
                 lives.append(live)
                 t = env.rewards.terms.numpy().astype(np.float64)
                 terms.append(np.where(np.asarray(live)[:, None], t, np.nan))
                 paid.append(np.where(np.asarray(live), env.rewards.reward.numpy().astype(np.float64), np.nan))
+                # the tracking score's two errors on this step (a step that ended the episode shows the
+                # next reset's state, so it is left out)
+                snap = env.snapshot()
+                keep = np.asarray(live) & ~np.asarray(d)
+                errors.append(np.where(keep[:, None], _pose_errors(snap, ob), np.nan))
 
             stats = run_episodes(env, act, clip, on_step=on_step)
             s = summarize(stats, env, clip, clips=clips, seeds=seeds)
@@ -125,6 +153,8 @@ def probe(checkpoint, *, demos: str | None = None, split: str = "eval", clips: i
             entry["terms"] = mean  # per live step
             entry["reward"] = {m: float(sum(w[n] * mean[n] for n in TERMS)) for m, w in weights.items()}
             entry["env_reward"] = float(np.nanmean(paid))  # what the env paid the trained method: a check
+            e = np.asarray(errors)  # [T, W, 4]
+            entry["errors"] = {name: float(np.nanmean(e[..., i])) for i, name in enumerate(ERRORS)}
             if pairs:
                 mask = np.asarray(lives[:len(pairs)])  # [T, W]
                 P = torch.stack([p for p, _ in pairs]).cpu().numpy().astype(np.float64)[mask]
@@ -166,6 +196,9 @@ def main(argv=None) -> int:
     for name, row in r["rows"].items():
         print(f"  {name:<22} {row['tracking_score_mean']:.3f} ± {row['tracking_score_std']:.3f}                   "
               + " ".join(f"{row['reward'][m]:>10.4f}" for m in methods) + f"  {row['ended_by']}")
+    print(f"  {'rollout':<22} per live step: " + " ".join(f"{e:>11}" for e in ERRORS))
+    for name, row in r["rows"].items():
+        print(f"  {name:<22}                " + " ".join(f"{row['errors'][e]:>11.4f}" for e in ERRORS))
     cmds = r["rows"].get("policy", {}).get("base_commands")
     if cmds:
         print(f"  {'base':<4} {'|ff|':>6} {'|policy|':>8} {'slope':>6} {'corr':>5} {'rms diff':>8} {'bias':>7}")
