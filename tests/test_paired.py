@@ -270,7 +270,7 @@ def test_compare_tells_runs_trained_for_other_wall_times_apart(tmp_path, capsys,
     out = capsys.readouterr().out
     assert legends[-1] == ["RobotMover"]
     assert ("note: the chair sd runs trained for 0.5 to 0.5 M env-steps and 7.2 to 8.0 minutes of wall time "
-            "(progress.csv): one sample budget, other wall times") in out
+            "(progress.csv): one budget by their env-steps, other wall times") in out
     # one wall time on a slower machine (0.8x the steps): a seed of the same bar, no note
     slow = _write_run(tmp_path / "slow", sc["short1"], clips, "robotmover", [], seed=8)
     _write_progress(tmp_path / "slow", 3.5, rate=800.0)

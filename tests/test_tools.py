@@ -471,7 +471,8 @@ def test_gap_probe_pose_errors_split_the_offset_along_and_across_the_reference_c
     ref_pos = np.concatenate([rng.uniform(-3, 3, (W, 2)), rng.uniform(0, 1, (W, 1))], axis=1)
     c, s_ = np.cos(psi_h), np.sin(psi_h)
     pos = ref_pos[:, :2] + np.stack([c * along - s_ * across, s_ * along + c * across], axis=1)
-    yaw = lambda a: np.stack([np.zeros(W), np.zeros(W), np.sin(a / 2), np.cos(a / 2)], axis=1)  # noqa: E731 (x, y, z, w)
+    def yaw(a):  # a heading as a quaternion (x, y, z, w)
+        return np.stack([np.zeros(W), np.zeros(W), np.sin(a / 2), np.cos(a / 2)], axis=1)
     body_q = rng.normal(size=(W, B, 7))
     body_q[:, ob, :2], body_q[:, ob, 2], body_q[:, ob, 3:] = pos, 0.4, yaw(psi_h + dpsi)
     snap = {"body_q": body_q.astype(np.float32), "ref_obj_pos": ref_pos.astype(np.float32),

@@ -17,9 +17,9 @@ each world's first episode, a fresh env per rollout as `robotmover eval` makes):
 - ``policy_base_arm_held``: the policy's base and gripper, the arm held at the grasp (zero arm action).
 
 Per rollout it also reports the tracking score's two errors per live step (``||dxy||`` [m] and ``|dpsi|``
-[rad]; the position error also split along and across the reference chair's x axis), and every method's per-step reward on its live steps, rebuilt from the same
-steps' terms with each method's weights (``RewardConfig.term_weights``), and the task terms (``track``,
-``imitation``, ``ee``, ...): whether the reward the policy was trained on pays the feed-forward tracker,
+[rad]; the position error also split along and across the reference chair's x axis), and every method's
+per-step reward on its live steps, rebuilt from the same steps' terms with each method's weights
+(``RewardConfig.term_weights``), and the task terms (``track``, ``imitation``, ``ee``, ...): whether the reward the policy was trained on pays the feed-forward tracker,
 or the policy's arm under the feed-forward base, more than the policy itself (then PPO is short of its
 own optimum) or less (then the reward and the tracking score disagree).
 

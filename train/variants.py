@@ -18,7 +18,8 @@ import json
 import math
 import pathlib
 
-__all__ = ["BUDGET_TOLERANCE", "IGNORED_KEYS", "budget_labels", "budget_note", "run_variants", "training_budget", "variant_label"]
+__all__ = ["BUDGET_TOLERANCE", "IGNORED_KEYS", "budget_labels", "budget_note", "run_variants", "training_budget",
+           "variant_label"]
 
 IGNORED_KEYS = frozenset({
     "env.seed",  # what tells seeds of one set-up apart
@@ -179,8 +180,8 @@ def budget_labels(runs: dict, budgets: dict) -> dict[str, str]:
 
 def budget_note(runs: dict, budgets: dict) -> list[str]:
     """One line per (object, mode) plot whose bars are not at one budget (its runs fall in more than one
-    group of ``_budget_clusters``), or whose runs share one by their environment steps while their wall
-    times are more than :data:`BUDGET_TOLERANCE` apart (other cards), naming the ranges."""
+    group of ``_budget_clusters``), or whose runs share one while their wall times are more than
+    :data:`BUDGET_TOLERANCE` apart (linked by their environment steps: other cards), naming the ranges."""
     notes = []
     plots: dict = {}
     for d, s in runs.items():
@@ -196,6 +197,6 @@ def budget_note(runs: dict, budgets: dict) -> list[str]:
             notes.append(f"note: the {o} {m} runs trained for {sam}{wall} (progress.csv): its bars are not at "
                          "one budget")
         elif max(minutes) > min(minutes) * BUDGET_TOLERANCE:
-            notes.append(f"note: the {o} {m} runs trained for {sam}{wall} (progress.csv): one sample budget, "
-                         "other wall times (other cards or another throughput)")
+            notes.append(f"note: the {o} {m} runs trained for {sam}{wall} (progress.csv): one budget by their "
+                         "env-steps, other wall times (other cards or another throughput)")
     return notes
