@@ -459,6 +459,29 @@ def test_gap_probe_scores_the_policy_against_the_feed_forward_tracker_on_the_sam
         gap.probe(ckpt, rows=("policy", "arm"))
 
 
+def test_gap_probe_rebuilds_the_rewards_under_an_env_override_on_the_same_rollouts(tmp_path):
+    """tools/gap_probe.py --set reward.w_pos=...: a reward weight leaves the rollout as it was (the
+    policy's actions and the terminations do not read the reward) and changes the terms built from the
+    object error (lower); the override is recorded; a bad key is refused."""
+    import torch
+    from train_helpers import write_checkpoint
+
+    gap = _load("gap_probe")
+    torch.manual_seed(0)
+    ckpt = write_checkpoint(tmp_path / "policy.pt")
+    kw = dict(demos="chair-n8", clips=2, seeds=1, rows=("policy",))
+    base = gap.probe(ckpt, **kw)
+    steep = gap.probe(ckpt, **kw, env_overrides=["reward.w_pos=3.0"])
+    assert base["env_overrides"] == [] and steep["env_overrides"] == ["reward.w_pos=3.0"]
+    b, s_ = base["rows"]["policy"], steep["rows"]["policy"]
+    assert s_["tracking_score_mean"] == b["tracking_score_mean"] and s_["episode_steps"] == b["episode_steps"]
+    assert s_["errors"] == b["errors"], "the same rollout"
+    assert s_["terms"]["track"] < b["terms"]["track"] and s_["terms"]["imitation"] <= b["terms"]["imitation"]
+    assert s_["terms"]["base_height"] == b["terms"]["base_height"], "terms without the object error stay"
+    with pytest.raises(ValueError, match="w_nope"):
+        gap.probe(ckpt, **kw, env_overrides=["reward.w_nope=1"])
+
+
 def test_gap_probe_pose_errors_split_the_offset_along_and_across_the_reference_chair():
     """tools/gap_probe.py `_pose_errors` against float64 numbers built the other way round: a chair placed
     at (along, across) in the reference chair's own frame and turned by dpsi from it, fresh random."""

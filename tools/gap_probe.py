@@ -72,14 +72,14 @@ def _column_stats(p, s) -> dict:
 
 
 def probe(checkpoint, *, demos: str | None = None, split: str = "eval", clips: int = 10, seeds: int = 2,
-          device: str = "cpu", seed: int = 1000, rows=ROWS) -> dict:
+          device: str = "cpu", seed: int = 1000, rows=ROWS, env_overrides=()) -> dict:
     import dataclasses
 
     import numpy as np
     import torch
 
     from robotmover.agents import make_agent
-    from robotmover.config import METHODS
+    from robotmover.config import METHODS, override
     from robotmover.env import MoveEnv
     from robotmover.kernels.reward import TERMS
     from robotmover.train.checkpoint import env_config_of, load_checkpoint, policy_for
@@ -95,10 +95,14 @@ def probe(checkpoint, *, demos: str | None = None, split: str = "eval", clips: i
     if demos is not None:
         changes["demos"] = str(demos)
     cfg = env_config_of(data, **changes)
+    overrides = [str(x) for x in env_overrides]
+    if overrides:  # e.g. a reward weight: the same rollouts (a policy's actions do not see the reward), other terms
+        cfg = override(cfg, overrides)
     if cfg.mode != "sd":
         raise ValueError(f"gap_probe compares SD base commands; this policy was trained in {cfg.mode!r}")
     out = {"checkpoint": str(checkpoint), "object": cfg.object, "method": cfg.method, "demos": cfg.demos,
-           "split": split, "clips": clips, "seeds": seeds, "base_frame": cfg.action.base_frame, "rows": {}}
+           "split": split, "clips": clips, "seeds": seeds, "base_frame": cfg.action.base_frame,
+           "env_overrides": overrides, "rows": {}}
     weights = {m: dataclasses.replace(cfg.reward, method=m).term_weights() for m in METHODS}
     base_cols = [c for _, c in BASE_COLUMNS]
     for row in rows:
@@ -176,6 +180,9 @@ def main(argv=None) -> int:
     p.add_argument("--clips", type=int, default=10)
     p.add_argument("--seeds", type=int, default=2)
     p.add_argument("--rows", default=",".join(ROWS), help=f"rollouts, comma-separated, of {', '.join(ROWS)}")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override an env config field, e.g. reward.w_pos=3.0: every reward is rebuilt from terms "
+                        "computed under it (a policy's actions do not depend on the reward, so the rollouts stay)")
     p.add_argument("--device", default="cpu")
     p.add_argument("--json", default=None, help="also write the result here")
     args = p.parse_args(argv)
@@ -185,7 +192,7 @@ def main(argv=None) -> int:
     device = init_warp(args.device)
     try:
         r = probe(args.checkpoint, demos=args.demos, split=args.split, clips=args.clips, seeds=args.seeds,
-                  device=device, rows=tuple(x for x in args.rows.split(",") if x))
+                  device=device, rows=tuple(x for x in args.rows.split(",") if x), env_overrides=args.set)
     except ValueError as e:
         p.error(str(e))
     print(f"{r['checkpoint']}: {r['object']} {r['method']}, {r['demos']} ({r['split']}), "
