@@ -139,12 +139,11 @@ def probe(checkpoint, *, demos: str | None = None, split: str = "eval", clips: i
 
             def on_step(a, d, live):
                 lives.append(live)
-                t = env.rewards.terms.numpy().astype(np.float64)
-                terms.append(np.where(np.asarray(live)[:, None], t, np.nan))
+                snap = env.snapshot()  # one host copy per step: the terms and the poses (one robot per world)
+                terms.append(np.where(np.asarray(live)[:, None], snap["terms"].astype(np.float64), np.nan))
                 paid.append(np.where(np.asarray(live), env.rewards.reward.numpy().astype(np.float64), np.nan))
                 # the tracking score's two errors on this step (a step that ended the episode shows the
                 # next reset's state, so it is left out)
-                snap = env.snapshot()
                 keep = np.asarray(live) & ~np.asarray(d)
                 errors.append(np.where(keep[:, None], _pose_errors(snap, ob), np.nan))
 
