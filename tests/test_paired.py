@@ -295,3 +295,60 @@ def test_compare_tells_runs_trained_for_other_wall_times_apart(tmp_path, capsys,
     out = capsys.readouterr().out
     assert legends[-1] == ["RobotMover (trained 3.5 min, 0.2 M)", "RobotMover (trained 8.0 min)", "RobotMover (trained ?)"]
     assert re.search(r"8\.0 min, \? M +long0", out), out
+
+
+def test_compare_table_gives_each_bars_mean_and_seed_std_as_the_plot_draws_them(tmp_path, capsys, monkeypatch):
+    """`compare --table FILE.md` writes the method x mean +- std table: per bar the runs' count, the mean of
+    their mean scores and their sample std (n - 1; '-' for one run), and their training budget; the same
+    bars are printed, and match the plotted heights. A --table that is not .md is refused before anything
+    is written."""
+    import matplotlib.figure
+
+    heights = []
+    real = matplotlib.figure.Figure.savefig
+
+    def keep(fig, *a, **k):
+        heights.append([p.get_height() for p in fig.axes[0].patches])
+        return real(fig, *a, **k)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", keep)
+    rng = np.random.default_rng()
+    clips = ["c0", "c1", "c2"]
+    n_rm = int(rng.integers(2, 5))
+    names = [f"rm{k}" for k in range(n_rm)] + ["rlee0", "rlee1", "rl0"]
+    sc = {n: rng.uniform(0.2, 0.9, (3, 2)) for n in names}
+    runs, minutes = [], {}
+    for k, n in enumerate(names):
+        method = {"rm": "robotmover", "rl": "rl", "rle": "rl_ee"}[n[:3] if n.startswith("rle") else n[:2]]
+        runs.append(_write_run(tmp_path / n, sc[n], clips, method, [], seed=k))
+        if n != "rl0":  # rl0 has no progress.csv: its budget is unknown
+            minutes[n] = round(float(rng.uniform(8.0, 8.6)), 1)
+            _write_progress(tmp_path / n, minutes[n])
+    table = tmp_path / "out" / "bars.md"  # folders that do not exist yet are made, for the plot and the table
+    assert main(["compare", *runs, "--out", str(tmp_path / "img" / "t.png"), "--table", str(table)]) == 0
+    assert (tmp_path / "img" / "t.png").is_file()
+    out = capsys.readouterr().out
+    rows = [line.split("|")[1:-1] for line in table.read_text().splitlines() if line.startswith("| chair")]
+    want = {"RobotMover": [f"rm{k}" for k in range(n_rm)], "RL": ["rl0"], "RL-EE": ["rlee0", "rlee1"]}
+    assert [r[2].strip() for r in rows] == ["RobotMover", "RL", "RL-EE"], "the plot's bar order"
+    for r in rows:
+        members = want[r[2].strip()]
+        means = np.array([sc[n].mean() for n in members], dtype=np.float64)
+        assert int(r[3]) == len(members)
+        assert float(r[4]) == pytest.approx(means.mean(), abs=5e-4)
+        if len(members) == 1:
+            assert r[5].strip() == "-", "one run: its seed spread is not measured, not zero"
+        else:
+            assert float(r[5]) == pytest.approx(means.std(ddof=1), abs=5e-4)
+        known = [minutes[n] for n in members if n in minutes]
+        lo, hi = (f"{min(known):.1f}", f"{max(known):.1f}") if known else ("-", "-")
+        span = lo if lo == hi else f"{lo}-{hi}"
+        assert r[6].strip().startswith(span), (r, known)
+    assert np.allclose(heights[-1], [float(r[4]) for r in rows], atol=5e-4), "the table's means are the bars' heights"
+    for r in rows:
+        assert re.search(rf"{re.escape(r[2].strip())} +n={int(r[3])} +{float(r[4]):.3f}", out), out
+    # not a Markdown file: refused by name before the plot or the table is written
+    table.unlink()
+    assert main(["compare", *runs, "--out", str(tmp_path / "t.png"), "--table", str(tmp_path / "bars.txt")]) == 2
+    assert "--table" in capsys.readouterr().err
+    assert not (tmp_path / "t.png").exists() and not (tmp_path / "bars.txt").exists()

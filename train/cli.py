@@ -165,6 +165,10 @@ def register(subparsers) -> None:
                         "also print each other run's score minus the reference's, paired over the clips both "
                         "scored (mean, standard error over clips, clips higher / lower); every run must have "
                         "scored the same (clip, seed) episodes")
+    c.add_argument("--table", default=None, metavar="FILE.md",
+                   help="also write the bars as a Markdown table (object, mode, method and set-up, runs, mean, "
+                        "sample std over the runs, the training budget): the method x mean +- std table of the "
+                        "results, with the numbers the plot draws")
     c.set_defaults(func=_compare)
 
     x = subparsers.add_parser("export", help="export a policy: TorchScript, ONNX (with metadata) and policy.json "
@@ -435,14 +439,16 @@ _SUMMARY_KEYS = ("object", "mode", "method", "tracking_score_mean", "tracking_sc
 
 @cli_handler("compare")
 def _compare(args) -> int:
-    from robotmover.files import check_writable
+    from robotmover.files import atomic_write, check_writable
 
-    from .plots import METHOD_LABEL, plot_comparison, plot_time_to_score
-    from .variants import budget_labels, budget_note, run_variants, training_budget
+    from .plots import METHOD_LABEL, comparison_bars, plot_comparison, plot_time_to_score
+    from .variants import budget_labels, budget_note, budget_range, run_variants, training_budget
 
     check_writable(args.out, what="--out", suffixes=IMAGE_SUFFIXES)
     if args.curves:
         check_writable(args.curves, what="--curves", suffixes=IMAGE_SUFFIXES)
+    if args.table:
+        check_writable(args.table, what="--table", suffixes=(".md",))
     if pathlib.PurePath(args.eval).name != args.eval or not args.eval.endswith(".json"):
         raise ConfigError(f"--eval takes the name of a .json file inside each run folder (e.g. eval-seed1.json), "
                           f"got {args.eval!r}")
@@ -476,8 +482,10 @@ def _compare(args) -> int:
     by_budget = budget_labels(summaries, budgets)  # and those trained for other wall times
     variants = {d: ", ".join(x for x in (variants[d], by_budget[d]) if x) for d in summaries}
     rows = [(*row, variants[d]) for row, d in zip(rows, summaries)]  # a run given twice was refused above
-    for o, m, meth, mean, *_, variant in rows:
+    members: dict = {}
+    for (o, m, meth, mean, *_, variant), d in zip(rows, summaries):
         groups.setdefault((o, m), {}).setdefault((meth, variant), []).append(mean)
+        members.setdefault((o, m, meth, variant), []).append(d)
     progress, quick_sets = _progress_of(args.runs) if args.curves else (None, set())  # refused before any image is drawn
     path = plot_comparison(groups, args.out)
     if args.curves:
@@ -496,6 +504,15 @@ def _compare(args) -> int:
         print(f"{o:<12} {m:<4} {METHOD_LABEL.get(meth, meth):<11} {mean:6.3f} {std:6.3f}  {src:<12} {size:<13} "
               f"{it:>9}  {trained(d):<16} {name}" + (f"  [{variant}]" if variant else ""))
     print(f"scores from {' and '.join(sorted(sources))}" + (" (mixed: --allow-mixed)" if len(sources) > 1 else ""))
+    bars = comparison_bars(groups)
+    for b in bars:  # the training budget of a bar's runs: one range, as the per-run rows give it
+        b["trained"] = budget_range([budgets[d] for d in members[(b["object"], b["mode"], b["method"], b["variant"])]])
+    print("bars: mean and sample std (n - 1) over each bar's runs ('-': one run, its spread not measured)")
+    width = max(len(b["label"]) for b in bars)
+    for b in bars:
+        std = "-" if b["std"] is None else f"{b['std']:.3f}"
+        print(f"  {b['object']:<12} {b['mode']:<4} {b['label']:<{width}}  n={b['n']:<3} {b['mean']:6.3f} {std:>6}  "
+              f"{b['trained']}")
     for line in budget_note(summaries, budgets):  # bars of one plot at other budgets: not the paper's comparison
         print(line)
     if paired is not None:
@@ -504,8 +521,24 @@ def _compare(args) -> int:
         for r in paired["runs"]:
             print(f"  {pathlib.Path(r['run']).name:<36} {r['mean']:6.3f}  {r['diff_mean']:+.3f} +- "
                   f"{r['diff_stderr']:.3f}  (higher on {r['higher']}, lower on {r['lower']} of {paired['clips']} clips)")
-    print(f"wrote {path}" + (f" and {curves}" if args.curves else ""))
+    if args.table:
+        text = _bars_markdown(bars, sources).encode()
+        atomic_write(args.table, lambda f: f.write(text))
+    print(f"wrote {path}" + (f" and {curves}" if args.curves else "") + (f" and {args.table}" if args.table else ""))
     return 0
+
+
+def _bars_markdown(bars: list[dict], sources: set) -> str:
+    """compare's bars as a Markdown table, the numbers the bar plot draws."""
+    lines = [f"Tracking score from {' and '.join(sorted(sources))}: mean and sample std (n - 1) over each bar's "
+             "runs (training seeds); '-': one run, its spread not measured.", "",
+             "| object | mode | method (set-up) | runs | mean | std over runs | trained |",
+             "|---|---|---|---:|---:|---:|---|"]
+    for b in bars:
+        std = "-" if b["std"] is None else f"{b['std']:.3f}"
+        lines.append(f"| {b['object']} | {b['mode'].upper()} | {b['label']} | {b['n']} | {b['mean']:.3f} | {std} | "
+                     f"{b['trained']} |")
+    return "\n".join(lines) + "\n"
 
 
 def _read_json(src: pathlib.Path):

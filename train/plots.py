@@ -11,6 +11,12 @@ from robotmover.methods import METHODS
 __all__ = ["plot_comparison", "plot_curves", "plot_evaluation", "plot_metric"]
 
 
+def _save(fig, out: pathlib.Path) -> None:
+    """Save a figure, creating its folder (check_writable accepts a path whose folders do not exist yet)."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+
+
 def _plt():
     import matplotlib
 
@@ -90,7 +96,7 @@ def plot_curves(rows: list[dict], out, *, title: str = "") -> pathlib.Path:
         for ax in axes.ravel():
             ax.grid(alpha=0.3)
     fig.suptitle(title or "training")
-    fig.savefig(out, dpi=110)
+    _save(fig, out)
     plt.close(fig)
     return out
 
@@ -137,7 +143,7 @@ def plot_time_to_score(runs: dict[str, list[dict]], out, *, title: str = "") -> 
     for ax in axes:
         ax.grid(alpha=0.3)
     fig.suptitle(title or "time to score")
-    fig.savefig(out, dpi=110)
+    _save(fig, out)
     plt.close(fig)
     return out
 
@@ -169,12 +175,40 @@ def plot_evaluation(summary: dict, out) -> pathlib.Path:
                  f"{summary['tracking_score_mean']:.3f} \u00b1 {summary['tracking_score_std']:.3f}\n"
                  f"{summary['clips']} clips \u00d7 {summary['seeds']} seeds{success}", fontsize=10)
     ax.legend(fontsize=7, loc="upper right")
-    fig.savefig(out, dpi=110)
+    _save(fig, out)
     plt.close(fig)
     return out
 
 
 METHOD_LABEL = {m.name: m.label for m in METHODS.values()}  # the method table's printed names
+
+
+def _bar_order(groups: dict) -> list[tuple[str, str]]:
+    """Every (method, variant) of ``groups``: the method table's order, then scripted agents (eval --agent)."""
+    order = {m: i for i, m in enumerate(METHODS)}
+    return sorted({b for k in groups for b in groups[k]}, key=lambda b: (order.get(b[0], len(order)), b[0], b[1]))
+
+
+def _bar_label(method: str, variant: str) -> str:
+    return METHOD_LABEL.get(method, method) + (f" ({variant})" if variant else "")
+
+
+def comparison_bars(groups: dict) -> list[dict]:
+    """The bars :func:`plot_comparison` draws, in its order within each (object, mode): one dict per bar with
+    ``object``, ``mode``, ``method``, ``variant``, ``label`` ("method (variant)"), ``n`` (runs), ``mean``
+    (of the runs' mean scores) and ``std`` (their sample std, n - 1; ``None`` for one run: the spread over
+    training seeds is not measured, not zero). ``groups`` as :func:`plot_comparison` takes it."""
+    bars = _bar_order(groups)
+    out = []
+    for o, md in sorted(groups):
+        for meth, variant in bars:
+            v = groups[(o, md)].get((meth, variant))
+            if v:
+                out.append({"object": o, "mode": md, "method": meth, "variant": variant,
+                            "label": _bar_label(meth, variant),
+                            "n": len(v), "mean": float(np.mean(v)),
+                            "std": float(np.std(v, ddof=1)) if len(v) > 1 else None})
+    return out
 
 
 def plot_comparison(groups: dict, out) -> pathlib.Path:
@@ -189,9 +223,9 @@ def plot_comparison(groups: dict, out) -> pathlib.Path:
     plt = _plt()
     out = pathlib.Path(out)
     keys = sorted(groups)
-    order = {m: i for i, m in enumerate(METHODS)}  # the method table's order, then scripted agents (eval --agent)
-    bars = sorted({b for k in keys for b in groups[k]}, key=lambda b: (order.get(b[0], len(order)), b[0], b[1]))
-    labels = [METHOD_LABEL.get(m, m) + (f" ({v})" if v else "") for m, v in bars]
+    bars = _bar_order(groups)
+    labels = [_bar_label(m, v) for m, v in bars]
+    at = {(b["object"], b["mode"], b["method"], b["variant"]): b for b in comparison_bars(groups)}
     width = 0.8 / max(len(bars), 1)
     long = max((len(t) for t in labels), default=0) > 24
     fig, ax = plt.subplots(figsize=(max(6, 2.2 * len(keys)), 4 + (0.22 * len(bars) if long else 0)),
@@ -199,12 +233,12 @@ def plot_comparison(groups: dict, out) -> pathlib.Path:
     for j, (bar, label) in enumerate(zip(bars, labels)):
         xs, ys, es, ns = [], [], [], []
         for i, k in enumerate(keys):
-            v = groups[k].get(bar)
-            if v:
+            b = at.get((*k, *bar))
+            if b:
                 xs.append(i + (j - (len(bars) - 1) / 2) * width)
-                ys.append(np.mean(v))
-                es.append(np.std(v, ddof=1) if len(v) > 1 else 0.0)  # the seeds' sample std, as the tables give
-                ns.append(len(v))
+                ys.append(b["mean"])
+                es.append(b["std"] or 0.0)  # the seeds' sample std, as the tables give
+                ns.append(b["n"])
         ax.bar(xs, ys, width=width, label=label)
         multi = [i for i, n in enumerate(ns) if n > 1]
         if multi:
@@ -219,7 +253,7 @@ def plot_comparison(groups: dict, out) -> pathlib.Path:
         fig.legend(ncol=1, fontsize=7, loc="outside lower center")
     else:
         ax.legend(ncol=max(len(bars), 1), fontsize=8, loc="upper center")
-    fig.savefig(out, dpi=110)
+    _save(fig, out)
     plt.close(fig)
     return out
 
@@ -281,6 +315,6 @@ def plot_metric(name: str, result: dict, out, *, title: str = "") -> pathlib.Pat
             ax.set_ylabel("success rate")
         ax.grid(alpha=0.3, axis="y")
         ax.set_title(head, fontsize=10)
-    fig.savefig(out, dpi=110)
+    _save(fig, out)
     plt.close(fig)
     return out

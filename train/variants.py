@@ -149,6 +149,17 @@ def _range(values: list[float], fmt: str) -> str:
     return lo if lo == hi else f"{lo}-{hi}"
 
 
+def budget_range(budgets: list) -> str:
+    """'8.0 min, 48.8-55.3 M' for a group of runs' :func:`training_budget` values; '-' where none is known (no
+    progress.csv), and how many are unknown where only some are."""
+    known = [b for b in budgets if b is not None]
+    if not known:
+        return "-"
+    steps = [b[1] / 1e6 for b in known if math.isfinite(b[1])]
+    text = _range([b[0] for b in known], "{:.1f}") + " min, " + (_range(steps, "{:.1f}") + " M" if steps else "? M")
+    return text + (f" ({len(budgets) - len(known)} without progress.csv)" if len(known) < len(budgets) else "")
+
+
 def budget_labels(runs: dict, budgets: dict) -> dict[str, str]:
     """``{run_dir: summary}``, ``{run_dir: training_budget or None}`` -> ``{run_dir: label}``: where the runs of
     one (object, mode, method) trained at other budgets (a 3.5- and an 8-minute run of one set-up are not
