@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import pathlib
+import re
 import time
 
 import numpy as np
@@ -242,14 +243,24 @@ def test_eval_set_on_a_checkpoint_scores_a_perturbed_env_beside_the_runs_own(tra
         assert msg in capsys.readouterr().err, argv
 
 
-def test_compare_draws_time_to_score_curves_from_the_reported_runs(trained, tmp_path, capsys):
+def test_compare_draws_time_to_score_curves_from_the_reported_runs(trained, tmp_path, capsys, monkeypatch):
     """`compare --curves` plots each run's held-out quick evaluations (progress.csv's eval_score) against
-    steps and wall time; a run that never made one is refused by name, before any image is written."""
+    steps and wall time, reading each progress.csv once for the curves and the budgets; a run that never
+    made one is refused by name, before any image is written."""
+    from robotmover.train.checkpoint import Run
+
+    reads, real = [], Run.read_progress
+    monkeypatch.setattr(Run, "read_progress", lambda self: reads.append(self.dir.name) or real(self))
     reported = pathlib.Path(__file__).resolve().parent.parent / "docs/results/h100-2026-12-15"
     runs = [str(reported / "chair-sd-rm"), str(reported / "chair-sd-rl")]
     curves, bars = tmp_path / "curves.png", tmp_path / "bars.png"
     assert main(["compare", *runs, "--out", str(bars), "--curves", str(curves)]) == 0
-    assert curves.is_file() and bars.is_file() and "curves.png" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert curves.is_file() and bars.is_file() and "curves.png" in out
+    assert sorted(reads) == ["chair-sd-rl", "chair-sd-rm"], reads
+    wall = {n: float(real(Run(reported / n))[-1]["wall_s"]) / 60 for n in ("chair-sd-rm", "chair-sd-rl")}
+    for n, m in wall.items():  # the budgets still come from those rows
+        assert re.search(rf"{m:.1f} min, [0-9.]+ M +{n}\b", out), out
     late, b2 = tmp_path / "late.png", tmp_path / "b2.png"
     assert main(["compare", runs[0], str(trained.dir), "--allow-mixed", "--out", str(b2), "--curves", str(late)]) == 2
     err = capsys.readouterr().err

@@ -478,7 +478,9 @@ def _compare(args) -> int:
                           f"training-end summary.json (fewer clips, one seed) for {', '.join(only)}; run "
                           "`robotmover eval --checkpoint RUN` on those, or pass --allow-mixed")
     variants = run_variants(summaries)  # runs of one method trained (or scored) differently: a bar each
-    budgets = {d: training_budget(d) for d in summaries}
+    # read each progress.csv once: for the curves (refused before any image is drawn) and the budgets
+    progress, quick_sets, rows_of = _progress_of(args.runs) if args.curves else (None, set(), {})
+    budgets = {d: training_budget(d, rows_of.get(d)) for d in summaries}
     by_budget = budget_labels(summaries, budgets)  # and those trained for other wall times
     variants = {d: ", ".join(x for x in (variants[d], by_budget[d]) if x) for d in summaries}
     rows = [(*row, variants[d]) for row, d in zip(rows, summaries)]  # a run given twice was refused above
@@ -486,7 +488,6 @@ def _compare(args) -> int:
     for (o, m, meth, mean, *_, variant), d in zip(rows, summaries):
         groups.setdefault((o, m), {}).setdefault((meth, variant), []).append(mean)
         members.setdefault((o, m, meth, variant), []).append(d)
-    progress, quick_sets = _progress_of(args.runs) if args.curves else (None, set())  # refused before any image is drawn
     path = plot_comparison(groups, args.out)
     if args.curves:
         # the quick evaluations run on the held-out clips, or on a validation set (TrainConfig.best_eval_demos)
@@ -569,13 +570,14 @@ def _paired(args, summaries: dict) -> dict:
     return paired_differences(reference, others)
 
 
-def _progress_of(runs) -> tuple[dict[str, list[dict]], set]:
-    """Each run folder's progress.csv rows, labelled by folder name (and method), and the clip sets their
-    quick evaluations scored (``None``: the run's own held-out clips; else its ``best_eval_demos``)."""
+def _progress_of(runs) -> tuple[dict[str, list[dict]], set, dict[str, list[dict]]]:
+    """Each run folder's progress.csv rows, labelled by folder name (and method), the clip sets their
+    quick evaluations scored (``None``: the run's own held-out clips; else its ``best_eval_demos``), and
+    the same rows by run folder (``str(pathlib.Path(run))``, as compare keys its runs)."""
     from .checkpoint import Run
     from .plots import held_out_rows
 
-    out, quick_sets = {}, set()
+    out, quick_sets, by_dir = {}, set(), {}
     for r in runs:
         run = Run(pathlib.Path(r))
         if not run.progress.is_file():
@@ -587,8 +589,9 @@ def _progress_of(runs) -> tuple[dict[str, list[dict]], set]:
             raise ValueError(f"--curves: {run.dir.name}'s progress.csv has no held-out evaluation (eval_score); it "
                              "trained with best_eval_interval 0 (the CPU default; --set best_eval_interval=N turns it on)")
         out[run.dir.name + (f" ({method})" if method else "")] = rows
+        by_dir[str(pathlib.Path(r))] = rows
         quick_sets.add(cfg.get("best_eval_demos"))
-    return out, quick_sets
+    return out, quick_sets, by_dir
 
 
 @cli_handler("export")

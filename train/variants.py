@@ -105,15 +105,17 @@ def run_variants(runs: dict) -> dict[str, str]:
     return labels
 
 
-def training_budget(run_dir) -> tuple[float, float] | None:
+def training_budget(run_dir, rows: list[dict] | None = None) -> tuple[float, float] | None:
     """(wall minutes, environment steps) of a run's training, from the last row of its ``progress.csv``
-    (cumulative over resumed calls); ``None`` for a folder without one (an ``eval --agent`` folder) or
-    without a ``wall_s`` column; the steps are NaN where the file lacks the columns they come from."""
+    (cumulative over resumed calls; ``rows``: those rows, already read); ``None`` for a folder without one
+    (an ``eval --agent`` folder) or without a ``wall_s`` column; the steps are NaN where the file lacks the
+    columns they come from."""
     from .checkpoint import Run
     from .plots import _env_steps
 
-    run = Run(pathlib.Path(run_dir))
-    rows = run.read_progress() if run.progress.is_file() else []
+    if rows is None:
+        run = Run(pathlib.Path(run_dir))
+        rows = run.read_progress() if run.progress.is_file() else []
     if not rows or "wall_s" not in rows[-1]:
         return None
     try:
