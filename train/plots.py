@@ -8,7 +8,7 @@ import numpy as np
 
 from robotmover.methods import METHODS
 
-__all__ = ["plot_comparison", "plot_curves", "plot_evaluation", "plot_metric"]
+__all__ = ["comparison_bars", "plot_comparison", "plot_curves", "plot_evaluation", "plot_metric"]
 
 
 def _save(fig, out: pathlib.Path) -> None:
