@@ -48,12 +48,12 @@ def _pose_errors(snap: dict, object_body: int):
     """``[W, 4]`` float64 of :data:`ERRORS` from an ``env.snapshot()``."""
     import numpy as np
 
-    from robotmover.geometry import yaw_from_quat
+    from robotmover.geometry import wrap_angle, yaw_from_quat
 
     q = snap["body_q"][:, object_body].astype(np.float64)
     d = q[:, :2] - snap["ref_obj_pos"][:, :2].astype(np.float64)
     psi_h = yaw_from_quat(snap["ref_obj_quat"].astype(np.float64))
-    dpsi = np.angle(np.exp(1j * (yaw_from_quat(q[:, 3:7]) - psi_h)))
+    dpsi = wrap_angle(yaw_from_quat(q[:, 3:7]) - psi_h)
     c, s = np.cos(psi_h), np.sin(psi_h)
     along, across = c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]
     return np.stack([np.hypot(d[:, 0], d[:, 1]), np.abs(dpsi), np.abs(along), np.abs(across)], axis=1)

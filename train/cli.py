@@ -494,16 +494,12 @@ def _compare(args) -> int:
         on = ", ".join(sorted("held-out clips" if q is None else f"validation set {q}" for q in quick_sets))
         curves = plot_time_to_score(progress, args.curves, title=f"quick-evaluation score during training ({on})")
 
-    def trained(d):
-        b = budgets[d]
-        return "-" if b is None else f"{b[0]:.1f} min, " + (f"{b[1] / 1e6:.1f} M" if math.isfinite(b[1]) else "? M")
-
     print(f"{'object':<12} {'mode':<4} {'method':<11} {'score':>6} {'std':>6}  {'from':<12} {'clips x seeds':<13} "
           f"{'iteration':>9}  {'trained':<16} run")
     order = sorted(zip(rows, summaries), key=lambda x: (*x[0][:3], x[0][9], *x[0][3:6]))
     for (o, m, meth, mean, std, src, size, name, it, variant), d in order:
         print(f"{o:<12} {m:<4} {METHOD_LABEL.get(meth, meth):<11} {mean:6.3f} {std:6.3f}  {src:<12} {size:<13} "
-              f"{it:>9}  {trained(d):<16} {name}" + (f"  [{variant}]" if variant else ""))
+              f"{it:>9}  {budget_range([budgets[d]]):<16} {name}" + (f"  [{variant}]" if variant else ""))
     print(f"scores from {' and '.join(sorted(sources))}" + (" (mixed: --allow-mixed)" if len(sources) > 1 else ""))
     bars = comparison_bars(groups)
     for b in bars:  # the training budget of a bar's runs: one range, as the per-run rows give it
