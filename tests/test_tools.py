@@ -676,3 +676,43 @@ def test_curriculum_probe_reports_each_kinds_static_and_curriculum_share(tmp_pat
     for bad in ({"share": 0.0}, {"update_every": 0}, {"steps": 5, "update_every": 6}):
         with pytest.raises(ValueError):
             cp.probe(ckpt, worlds=2, **bad)
+
+
+def test_score_runs_writes_the_held_out_and_the_unseen_evaluation_of_each_run(tmp_path, capsys):
+    """tools/score_runs.py runs `robotmover eval` on each folder's policy: eval.json on the held-out split of
+    the held-out set, eval-seed1.json on all clips of the unseen set, the same score as evaluate() gives;
+    a folder with no policy, or a policy of an object without named sets, stops it before any evaluation."""
+    import torch
+    import dataclasses
+
+    from train_helpers import tiny_config, write_checkpoint
+
+    from robotmover.train.evaluate import evaluate
+
+    score = _load("score_runs")
+    run = tmp_path / "run"
+    run.mkdir()
+    torch.manual_seed(0)
+    write_checkpoint(run / "policy.pt")
+    small = ["--heldout", "chair-n8", "--heldout-clips", "1", "--heldout-seeds", "1", "--unseen", "chair-n8-seed1",
+             "--unseen-clips", "1", "--unseen-seeds", "1"]
+    assert score.main([str(run), "--jobs", "2", *small]) == 0
+    held, unseen = (json.loads((run / n).read_text()) for n in ("eval.json", "eval-seed1.json"))
+    assert (held["demos"], held["split"], held["clips"], held["seeds"]) == ("chair-n8", "eval", 1, 1)
+    assert (unseen["demos"], unseen["split"], unseen["clips"], unseen["seeds"]) == ("chair-n8-seed1", "all", 1, 1)
+    ref = evaluate(run / "policy.pt", clips=1, seeds=1, device="cpu", demos="chair-n8-seed1", split="all")
+    assert abs(unseen["tracking_score_mean"] - ref["tracking_score_mean"]) < 1e-6
+    assert "eval-seed1.json: " in capsys.readouterr().out
+    jobs = score.jobs_for(score._parse([str(run)]))  # the defaults: the object's own named sets
+    assert [(j["out"].name, j["demos"], j["split"], j["clips"], j["seeds"]) for j in jobs] == [
+        ("eval.json", "chair-n50", "eval", 10, 5), ("eval-seed1.json", "chair-seed1", "all", 50, 2)]
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert score.main([str(run), str(empty), *small]) == 2
+    assert "holds no policy.pt" in capsys.readouterr().err
+    cart = tmp_path / "cart"
+    cart.mkdir()
+    cfg = tiny_config()
+    write_checkpoint(cart / "policy.pt", dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, object="trash_cart")))
+    assert score.main([str(cart)]) == 2
+    assert "give --heldout and --unseen" in capsys.readouterr().err
