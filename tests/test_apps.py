@@ -122,6 +122,27 @@ def test_sustained_needs_the_commanded_velocity_within_the_tolerance():
     assert not M.sustained(still, (0.4, 0, 0), dt, settle=0.5, tolerance=0.25)[0], "standing still sustains nothing"
 
 
+def test_success_rows_count_the_sustained_trials_and_say_how_fast_the_lasting_ones_went():
+    """DIV-ROB / IC-ROB rows: a trial that lasted and moved at the command succeeds, one that lasted at 80 %
+    of it does not, one that ended early does not; achieved_mean averages the two that lasted (float64)."""
+    dt, n, c = 0.05, 40, (0.3, 0.0, 0.0)
+    t = np.arange(n + 1) * dt
+    cfg = M.MetricsConfig(settle=0.5, tolerance=0.1)
+
+    def moving(v):
+        return np.stack([v * t, np.zeros(n + 1), np.zeros(n + 1)], axis=1)
+
+    def out(completed, poses, ended=()):
+        return M.Outcome(completed=completed, ended_by=list(ended), seconds=n * dt, poses=poses, max_tilt=0.0,
+                         start_body_q=np.zeros((1, 7)))
+
+    rows = M._success_rows([out(True, moving(0.3)), out(True, moving(0.24)), out(False, moving(0.3)[:10], ["tipped"])],
+                           c, dt, cfg)
+    assert (rows["trials"], rows["successes"], rows["lasted"], rows["ended_by"]) == (3, 1, 2, {"tipped": 1})
+    np.testing.assert_allclose(rows["achieved_mean"], [0.27, 0.0, 0.0], atol=1e-4)
+    assert M._success_rows([out(False, moving(0.3)[:5], ["dropped"])], c, dt, cfg)["achieved_mean"] is None
+
+
 def test_planned_path_integrates_arcs_exactly():
     v, w, T, dt = 0.4, 0.5, 3.0, 0.05
     p = planned_path(schedule([Segment((v, 0.0, w), T)], dt), (0.0, 0.0, 0.0), dt)

@@ -423,10 +423,16 @@ def _capacity(bench: Bench, cfg: MetricsConfig, name: str) -> dict:
 
 # ------------------------------------------------------------------------------------ robustness
 def _success_rows(outs, command, dt, cfg):
-    ok = [o.completed and sustained(o.poses, command, dt, settle=cfg.settle, tolerance=cfg.tolerance)[0]
-          for o in outs]
+    """Trials, successes, how many lasted and why the others ended, and ``achieved_mean``: the mean over the
+    trials that lasted of the object's mean (vx, vy, yaw rate) after the settle (``sustained``'s measure),
+    which tells a trial that lasted but missed the speed by how much (None when none lasted)."""
+    judged = [sustained(o.poses, command, dt, settle=cfg.settle, tolerance=cfg.tolerance) if o.completed else None
+              for o in outs]
+    ok = [j is not None and j[0] for j in judged]
+    achieved = [j[1] for j in judged if j is not None]
+    mean = [round(float(v), 4) for v in np.mean(achieved, axis=0)] if achieved else None
     return {"trials": len(outs), "successes": int(sum(ok)), "lasted": int(sum(o.completed for o in outs)),
-            "ended_by": _ended_by(outs)}
+            "ended_by": _ended_by(outs), "achieved_mean": mean}
 
 
 def _div_rob(bench: Bench, cfg: MetricsConfig) -> dict:
