@@ -56,38 +56,39 @@ def _parse(argv):
 
 def policy_of(run: pathlib.Path) -> pathlib.Path:
     """The policy a folder's scores are of: its slim policy.pt, else the run's latest checkpoint."""
-    for path in (run / "policy.pt", run / "checkpoints" / "latest.pt"):
+    from robotmover.train.checkpoint import Run
+
+    for path in (run / "policy.pt", Run(run).latest):
         if path.is_file():
             return path
     raise FileNotFoundError(f"{run} holds no policy.pt or checkpoints/latest.pt: nothing to score")
 
 
 def object_of(policy: pathlib.Path) -> str:
-    from robotmover.train.checkpoint import load_checkpoint
+    from robotmover.train.checkpoint import env_config_of, load_checkpoint
 
-    return load_checkpoint(policy)["config"]["env"]["object"]
+    return env_config_of(load_checkpoint(policy)).object
 
 
 def jobs_for(args) -> list[dict]:
     """Every evaluation to run, checked before any starts: one bad folder stops them all, not the last one."""
+    sets = [  # (file written, the set given, the default set's suffix to the object, split, clips, seeds)
+        ("heldout", "eval.json", args.heldout, "-n50", "eval", args.heldout_clips, args.heldout_seeds),
+        ("unseen", "eval-seed1.json", args.unseen, "-seed1", "all", args.unseen_clips, args.unseen_seeds),
+    ]
     jobs = []
     for r in args.runs:
         run = pathlib.Path(r)
         policy = policy_of(run)
         obj = object_of(policy)
-        if (args.heldout is None and args.only != "unseen") or (args.unseen is None and args.only != "heldout"):
-            if obj not in CATEGORIES:
+        for kind, out_name, given, suffix, split, clips, seeds in sets:
+            if args.only not in (None, kind):
+                continue
+            if given is None and obj not in CATEGORIES:
                 raise ValueError(f"{run} is a {obj} policy, which has no <object>-n50 / <object>-seed1 sets: "
                                  "give --heldout and --unseen (a named set or a .npz)")
-        sets = []
-        if args.only != "unseen":
-            sets.append(("eval.json", args.heldout or f"{obj}-n50", "eval", args.heldout_clips, args.heldout_seeds))
-        if args.only != "heldout":
-            sets.append(("eval-seed1.json", args.unseen or f"{obj}-seed1", "all", args.unseen_clips,
-                         args.unseen_seeds))
-        for out_name, demos, split, clips, seeds in sets:
-            jobs.append(dict(run=run, policy=policy, out=run / out_name, demos=demos, split=split, clips=clips,
-                             seeds=seeds))
+            jobs.append(dict(run=run, policy=policy, out=run / out_name, demos=given or f"{obj}{suffix}",
+                             split=split, clips=clips, seeds=seeds))
     return jobs
 
 
