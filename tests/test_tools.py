@@ -682,9 +682,9 @@ def test_score_runs_writes_the_held_out_and_the_unseen_evaluation_of_each_run(tm
     """tools/score_runs.py runs `robotmover eval` on each folder's policy: eval.json on the held-out split of
     the held-out set, eval-seed1.json on all clips of the unseen set, the same score as evaluate() gives;
     a folder with no policy, or a policy of an object without named sets, stops it before any evaluation."""
-    import torch
     import dataclasses
 
+    import torch
     from train_helpers import tiny_config, write_checkpoint
 
     from robotmover.train.evaluate import evaluate
