@@ -10,6 +10,8 @@
 #   SEQUENTIAL=1: one run after another, each alone on the card for MINUTES (a whole card per run trains
 #   faster than runs that share it: 126 k env-steps/s alone against 2 x 40 k side by side, 2026-12-21)
 #   STOP_BY=$(( $(date +%s) + 520 )): stop training by then at the latest, the kernel build included
+#   (on a fresh machine the first run's start-up, up to ~2 min, comes out of it: a run that needs its whole
+#   MINUTES goes second, after a warm-up, or gets a later STOP_BY; docs/results.md section 5)
 #   ITER=500 (with MINUTES=8): stop at whichever comes first, so that a run on another card or machine than
 #   its reference runs gets no more samples than they had (500 iterations of 4096 x 24 = 49.2 M env-steps,
 #   the 8.0-minute H100 references' 491-498 iterations; a wall-time budget alone gave one H100 13 % more)
