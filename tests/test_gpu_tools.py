@@ -172,6 +172,47 @@ exec {sys.executable} "$@"
     assert "quick eval last 0.450" in table and "collect 0.600 s, update 0.200 s (medians)" in table
 
 
+def test_gpu_train_warmup_builds_each_run_once_for_one_iteration_and_trains_nothing(tmp_path):
+    """WARMUP=1 (the call before a fresh machine's first timed run): each named run is built for one
+    iteration with its own flags and a quick evaluation at that iteration (so its kernels are built too),
+    in WARM_DIR, not runs/gpu/ (nothing to pack or resume); only its log comes back in $OUT; a resume entry
+    is skipped with a message; a failed warm-up fails the call and shows its log's tail."""
+    import sys
+
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    calls = tmp_path / "calls.txt"
+    fake = bin_dir / "python3"
+    fake.write_text(f"""#!/usr/bin/env bash
+if [[ $1 == -m && $2 == robotmover.cli && $3 == train ]]; then
+  echo "$*" >> {calls}
+  for a in "$@"; do [[ $a == --fail-now ]] && {{ echo "error: no such method" >&2; exit 2; }}; done
+  echo "ready in 4.2 s"; exit 0
+fi
+exec {sys.executable} "$@"
+""")
+    fake.chmod(0o755)
+    work, out, warm = tmp_path / "work", tmp_path / "out", tmp_path / "warm"
+    work.mkdir()
+    env = {**os.environ, "PATH": f"{bin_dir}:{os.environ['PATH']}", "OUT": str(out), "WARM_DIR": str(warm),
+           "WARMUP": "1", "ENVS": "4096", "RUNS": "a-run|rl_ik|--seed 1 --set best_eval_seeds=5;old-run||"}
+    r = subprocess.run(["bash", str(ROOT / "tools/gpu_train.sh")], cwd=work, env=env, capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 0, r.stderr
+    (line,) = calls.read_text().splitlines()  # the resume entry is not built
+    args = line.split()
+    assert args[args.index("--iterations") + 1] == "1" and args[args.index("--num-envs") + 1] == "4096"
+    assert args[args.index("--run-dir") + 1] == str(warm / "a-run") and args[args.index("--method") + 1] == "rl_ik"
+    assert "--seed 1 --set best_eval_seeds=5 --set best_eval_interval=1" in line  # its flags, then the quick eval
+    assert "a-run built in" in r.stdout and "(ready in 4.2 s)" in r.stdout and "old-run resumes a run" in r.stdout
+    assert sorted(p.name for p in out.iterdir()) == ["a-run.warmup.log"] and not (work / "runs/gpu/a-run").exists()
+
+    env["RUNS"] = "bad-run|rl|--fail-now"
+    r = subprocess.run(["bash", str(ROOT / "tools/gpu_train.sh")], cwd=work, env=env, capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 1 and "bad-run failed" in r.stdout and "no such method" in r.stdout
+
+
 def test_device_tree_slim_keeps_docs_results_off_a_call_and_restore_gives_the_index_back(tmp_path):
     """What a device call carries is the tracked files plus the untracked, not-ignored ones: after `slim`
     nothing under docs/results/ may be either (on disk it stays); `restore` gives back the index it found."""

@@ -10,8 +10,12 @@
 #   SEQUENTIAL=1: one run after another, each alone on the card for MINUTES (a whole card per run trains
 #   faster than runs that share it: 126 k env-steps/s alone against 2 x 40 k side by side, 2026-12-21)
 #   STOP_BY=$(( $(date +%s) + 520 )): stop training by then at the latest, the kernel build included
-#   (on a fresh machine the first run's start-up, up to ~2 min, comes out of it: a run that needs its whole
-#   MINUTES goes second, after a warm-up, or gets a later STOP_BY; docs/results.md section 5)
+#   (on a fresh machine the first run's start-up, up to ~2 min, comes out of it: warm up first, below, or
+#   give that call a later STOP_BY; docs/results.md section 5)
+#   WARMUP=1: train nothing; build each RUNS entry's env and quick evaluation once (one iteration in
+#   $WARM_DIR, default /tmp/warm; nothing packed; its log in $OUT), so that a fresh machine's device-only
+#   kernel builds land in its cache and the next call's runs get their whole MINUTES. Run it in the call
+#   that carries the bundle's last part: `source tools/gpu_setup.sh && WARMUP=1 RUNS="..." tools/gpu_train.sh`
 #   ITER=500 (with MINUTES=8): stop at whichever comes first, so that a run on another card or machine than
 #   its reference runs gets no more samples than they had (500 iterations of 4096 x 24 = 49.2 M env-steps,
 #   the 8.0-minute H100 references' 491-498 iterations; a wall-time budget alone gave one H100 13 % more)
@@ -34,6 +38,25 @@ if [[ -z ${RUNS:-} ]]; then
   done; done
 fi
 IFS=';' read -ra specs <<<"$RUNS"
+if [[ ${WARMUP:-0} == 1 ]]; then
+  WARM_DIR=${WARM_DIR:-/tmp/warm}
+  rc=0
+  for spec in "${specs[@]}"; do
+    [[ -z $spec ]] && continue
+    IFS='|' read -r name method flags <<<"$spec"
+    if [[ $RESUME == 1 || -z $method ]]; then echo "gpu_train: warm-up: $name resumes a run; name its method to warm it"; continue; fi
+    rm -rf "$WARM_DIR/$name"; mkdir -p "$WARM_DIR"; t=$(date +%s)
+    # shellcheck disable=SC2086
+    if python3 -m robotmover.cli train --object "$OBJECT" --mode "$MODE" --method "$method" --num-envs "$ENVS" \
+        --iterations 1 --run-dir "$WARM_DIR/$name" $flags --set best_eval_interval=1 --no-eval --video-interval 0 \
+        >"$OUT/$name.warmup.log" 2>&1; then
+      echo "gpu_train: warm-up: $name built in $(( $(date +%s) - t )) s ($(grep -m1 -o 'ready in [0-9.]* s' "$OUT/$name.warmup.log"))"
+    else
+      rc=1; echo "gpu_train: warm-up: $name failed:"; tail -5 "$OUT/$name.warmup.log"
+    fi
+  done
+  exit $rc
+fi
 names=()  # this call's runs: only these are scored, packed and listed (a warm machine keeps earlier calls' folders)
 for spec in "${specs[@]}"; do
   [[ -z $spec ]] && continue
