@@ -34,6 +34,26 @@ def _checkout(tmp_path, tree: int) -> pathlib.Path:
     return script
 
 
+def _gpu_train(tmp_path, trainer: str, work: pathlib.Path, **env) -> subprocess.CompletedProcess:
+    """Run tools/gpu_train.sh in ``work`` with ``python3 -m robotmover.cli train`` replaced by ``trainer`` (bash,
+    its arguments in "$@"; any other python3 call goes to this interpreter), so no training runs here."""
+    import sys
+
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir(exist_ok=True)
+    fake = bin_dir / "python3"
+    fake.write_text(f"""#!/usr/bin/env bash
+if [[ $1 == -m && $2 == robotmover.cli && $3 == train ]]; then
+  shift 3
+{trainer}
+fi
+exec {sys.executable} "$@"
+""")
+    fake.chmod(0o755)
+    return subprocess.run(["bash", str(ROOT / "tools/gpu_train.sh")], cwd=work, capture_output=True, text=True,
+                          env={**os.environ, "PATH": f"{bin_dir}:{os.environ['PATH']}", **env}, timeout=120)
+
+
 def test_bundle_split_keeps_the_bytes_in_order(tmp_path):
     halves = _bundle(tmp_path, (5000, 9000), (3000, 6000))
     (tmp_path / "b9").mkdir()  # a stale part of an earlier split must not survive
@@ -139,30 +159,17 @@ def test_gpu_train_scores_packs_and_lists_only_this_calls_runs_and_returns_a_fai
     table (a call returns at most 8 files), a run that failed before it made its folder sends its log
     back, and the table gives each run's median collection and update times. `python3 -m robotmover.cli
     train` is replaced by a stand-in that writes a run folder (or fails), so no training runs here."""
-    import sys
-
-    bin_dir = tmp_path / "bin"
-    bin_dir.mkdir()
-    fake = bin_dir / "python3"
-    fake.write_text(f"""#!/usr/bin/env bash
-if [[ $1 == -m && $2 == robotmover.cli && $3 == train ]]; then
-  shift 3; rd=""; fail=0
+    trainer = """  rd=""; fail=0
   while [[ $# -gt 0 ]]; do case $1 in --run-dir) rd=$2; shift;; --fail-now) fail=1;; esac; shift; done
   if [[ $fail == 1 ]]; then echo "error: a bad flag" >&2; exit 2; fi
   mkdir -p "$rd/checkpoints"
   printf 'iteration,wall_s,steps_per_s,collect_s,learn_s,tracking_score,eval_score\\n0,1,100,0.5,0.1,0.4,nan\\n1,2,120,0.7,0.3,0.6,0.45\\n2,3,120,0.6,0.2,0.5,nan\\n' > "$rd/progress.csv"
-  exit 0
-fi
-exec {sys.executable} "$@"
-""")
-    fake.chmod(0o755)
+  exit 0"""
     work, out = tmp_path / "work", tmp_path / "out"
     (work / "runs/gpu/old-run").mkdir(parents=True)  # an earlier call's run, already sent back then
     (work / "runs/gpu/old-run/progress.csv").write_text("iteration,collect_s,learn_s,tracking_score\n0,1,1,0.1\n")
-    env = {**os.environ, "PATH": f"{bin_dir}:{os.environ['PATH']}", "OUT": str(out), "EVAL": "0", "SEQUENTIAL": "1",
-           "RUNS": "ok-run|robotmover|--seed 1;bad-run|rl|--fail-now", "MINUTES": "0.1"}
-    r = subprocess.run(["bash", str(ROOT / "tools/gpu_train.sh")], cwd=work, env=env, capture_output=True, text=True,
-                       timeout=120)
+    r = _gpu_train(tmp_path, trainer, work, OUT=str(out), EVAL="0", SEQUENTIAL="1", MINUTES="0.1",
+                   RUNS="ok-run|robotmover|--seed 1;bad-run|rl|--fail-now")
     assert r.returncode == 0, r.stderr
     assert sorted(p.name for p in out.iterdir()) == ["bad-run.train.log", "ok-run.tgz"]
     assert "a bad flag" in (out / "bad-run.train.log").read_text()
@@ -177,27 +184,15 @@ def test_gpu_train_warmup_builds_each_run_once_for_one_iteration_and_trains_noth
     iteration with its own flags and a quick evaluation at that iteration (so its kernels are built too),
     in WARM_DIR, not runs/gpu/ (nothing to pack or resume); only its log comes back in $OUT; a resume entry
     is skipped with a message; a failed warm-up fails the call and shows its log's tail."""
-    import sys
-
-    bin_dir = tmp_path / "bin"
-    bin_dir.mkdir()
     calls = tmp_path / "calls.txt"
-    fake = bin_dir / "python3"
-    fake.write_text(f"""#!/usr/bin/env bash
-if [[ $1 == -m && $2 == robotmover.cli && $3 == train ]]; then
-  echo "$*" >> {calls}
+    trainer = f"""  echo "$*" >> {calls}
   for a in "$@"; do [[ $a == --fail-now ]] && {{ echo "error: no such method" >&2; exit 2; }}; done
-  echo "ready in 4.2 s"; exit 0
-fi
-exec {sys.executable} "$@"
-""")
-    fake.chmod(0o755)
+  echo "ready in 4.2 s"; exit 0"""
     work, out, warm = tmp_path / "work", tmp_path / "out", tmp_path / "warm"
     work.mkdir()
-    env = {**os.environ, "PATH": f"{bin_dir}:{os.environ['PATH']}", "OUT": str(out), "WARM_DIR": str(warm),
-           "WARMUP": "1", "ENVS": "4096", "RUNS": "a-run|rl_ik|--seed 1 --set best_eval_seeds=5;old-run||"}
-    r = subprocess.run(["bash", str(ROOT / "tools/gpu_train.sh")], cwd=work, env=env, capture_output=True, text=True,
-                       timeout=60)
+    env = dict(OUT=str(out), WARM_DIR=str(warm), WARMUP="1", ENVS="4096",
+               RUNS="a-run|rl_ik|--seed 1 --set best_eval_seeds=5;old-run||")
+    r = _gpu_train(tmp_path, trainer, work, **env)
     assert r.returncode == 0, r.stderr
     (line,) = calls.read_text().splitlines()  # the resume entry is not built
     args = line.split()
@@ -207,9 +202,7 @@ exec {sys.executable} "$@"
     assert "a-run built in" in r.stdout and "(ready in 4.2 s)" in r.stdout and "old-run resumes a run" in r.stdout
     assert sorted(p.name for p in out.iterdir()) == ["a-run.warmup.log"] and not (work / "runs/gpu/a-run").exists()
 
-    env["RUNS"] = "bad-run|rl|--fail-now"
-    r = subprocess.run(["bash", str(ROOT / "tools/gpu_train.sh")], cwd=work, env=env, capture_output=True, text=True,
-                       timeout=60)
+    r = _gpu_train(tmp_path, trainer, work, **{**env, "RUNS": "bad-run|rl|--fail-now"})
     assert r.returncode == 1 and "bad-run failed" in r.stdout and "no such method" in r.stdout
 
 

@@ -38,6 +38,10 @@ if [[ -z ${RUNS:-} ]]; then
   done; done
 fi
 IFS=';' read -ra specs <<<"$RUNS"
+new_run_args() {  # args=( a new run's train flags ): method, iterations, run folder, then the spec's own flags
+  args=(--object "$OBJECT" --mode "$MODE" --method "$1" --num-envs "$ENVS" --iterations "$2" --run-dir "$3")
+  args+=("${@:4}")
+}
 if [[ ${WARMUP:-0} == 1 ]]; then
   WARM_DIR=${WARM_DIR:-/tmp/warm}
   rc=0
@@ -47,8 +51,8 @@ if [[ ${WARMUP:-0} == 1 ]]; then
     if [[ $RESUME == 1 || -z $method ]]; then echo "gpu_train: warm-up: $name resumes a run; name its method to warm it"; continue; fi
     rm -rf "$WARM_DIR/$name"; mkdir -p "$WARM_DIR"; t=$(date +%s)
     # shellcheck disable=SC2086
-    if python3 -m robotmover.cli train --object "$OBJECT" --mode "$MODE" --method "$method" --num-envs "$ENVS" \
-        --iterations 1 --run-dir "$WARM_DIR/$name" $flags --set best_eval_interval=1 --no-eval --video-interval 0 \
+    new_run_args "$method" 1 "$WARM_DIR/$name" $flags
+    if python3 -m robotmover.cli train "${args[@]}" --set best_eval_interval=1 --no-eval --video-interval 0 \
         >"$OUT/$name.warmup.log" 2>&1; then
       echo "gpu_train: warm-up: $name built in $(( $(date +%s) - t )) s ($(grep -m1 -o 'ready in [0-9.]* s' "$OUT/$name.warmup.log"))"
     else
@@ -65,9 +69,8 @@ for spec in "${specs[@]}"; do
   if [[ $RESUME == 1 || -z $method ]]; then
     args=(--resume "runs/gpu/$name")
   else
-    # shellcheck disable=SC2206
-    args=(--object "$OBJECT" --mode "$MODE" --method "$method" --num-envs "$ENVS" --iterations "$ITER"
-          --run-dir "runs/gpu/$name" $flags)
+    # shellcheck disable=SC2086
+    new_run_args "$method" "$ITER" "runs/gpu/$name" $flags
   fi
   # STOP_BY (seconds since the epoch): also stop there, the kernel build counted (a device call's hard end)
   python3 -m robotmover.cli train "${args[@]}" --max-minutes "$MINUTES" ${STOP_BY:+--stop-by "$STOP_BY"} \
