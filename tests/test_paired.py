@@ -297,6 +297,39 @@ def test_compare_tells_runs_trained_for_other_wall_times_apart(tmp_path, capsys,
     assert re.search(r"8\.0 min, \? M +long0", out), out
 
 
+def test_compare_reads_the_iteration_cap_as_a_budget_not_a_set_up(tmp_path, capsys, monkeypatch):
+    """`--iterations` caps a run as `--max-minutes` does: two runs that differ only by their cap are seeds of
+    one bar when they trained at one budget (progress.csv), and bars of their own when they did not; another
+    learning setting beside the cap still makes a variant."""
+    import matplotlib.figure
+
+    legends = []
+    real = matplotlib.figure.Figure.savefig
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", lambda fig, *a, **k: (legends.append(
+        [t.get_text() for t in (fig.legends[0] if fig.legends else fig.axes[0].get_legend()).get_texts()]),
+        real(fig, *a, **k))[1])
+    rng = np.random.default_rng()
+    clips = ["c0", "c1"]
+    runs = {}
+    for k, (name, cap, minutes, sets) in enumerate((("capped", 500, 7.5, []), ("timed", 100000, 8.0, []),
+                                                     ("short", 100000, 3.5, []),
+                                                     ("ent", 500, 8.0, ["reward.w_pos=3.0"]))):
+        runs[name] = _write_run(tmp_path / name, rng.uniform(0.2, 0.9, (2, 2)), clips, "rl", sets, seed=k)
+        cfg = json.loads((tmp_path / name / "config.json").read_text())
+        assert "iterations" in cfg, "the cap is in config.json: what this test is about"
+        cfg["iterations"] = cap
+        (tmp_path / name / "config.json").write_text(json.dumps(cfg))
+        _write_progress(tmp_path / name, minutes)
+    assert main(["compare", runs["capped"], runs["timed"], "--out", str(tmp_path / "a.png")]) == 0
+    assert legends[-1] == ["RL"], "a 500-iteration cap and a wall-time stop at one budget: one set-up"
+    assert "iterations=" not in capsys.readouterr().out
+    assert main(["compare", runs["capped"], runs["timed"], runs["short"], "--out", str(tmp_path / "b.png")]) == 0
+    assert legends[-1] == ["RL (trained 3.5 min, 0.2 M)", "RL (trained 7.5-8.0 min, 0.5 M)"]
+    assert main(["compare", runs["capped"], runs["ent"], "--out", str(tmp_path / "c.png")]) == 0
+    assert legends[-1] == ["RL (reward.w_pos=1.0)", "RL (reward.w_pos=3.0)"], legends[-1]
+    capsys.readouterr()
+
+
 def test_compare_table_gives_each_bars_mean_and_seed_std_as_the_plot_draws_them(tmp_path, capsys, monkeypatch):
     """`compare --table FILE.md` writes the method x mean +- std table: per bar the runs' count, the mean of
     their mean scores and their sample std (n - 1; '-' for one run), and their training budget; the same

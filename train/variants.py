@@ -26,9 +26,13 @@ IGNORED_KEYS = frozenset({
     "run_dir", "logger", "wandb_project",  # where and how the run logs
     "eval_clips", "rollout_seconds", "nan_reset_share_max",  # the training-end evaluation, its rollout, a guard
     "best_eval_interval", "best_eval_clips", "best_eval_seeds", "best_eval_demos", "best_eval_seconds",
+    "iterations",  # a cap on the budget, like --max-minutes: the budget is read from progress.csv instead
 })
 """Config keys that differ between seeds of one set-up, or say where a run logs and how it picks and
-checks checkpoints (the quick evaluations behind ``best.pt``), not what its policy learns from."""
+checks checkpoints (the quick evaluations behind ``best.pt``), not what its policy learns from. The
+iteration cap is one of them: nothing in training reads it but the stop, so a run capped at 500
+iterations and one stopped by ``--max-minutes`` at 509 are seeds of one set-up, and what each trained
+(wall time, env-steps) is compared by the budget clustering below, not by the cap."""
 
 BUDGET_TOLERANCE = 1.1
 """Runs of one method whose training wall times and environment steps both differ by more than this factor
