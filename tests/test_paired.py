@@ -313,7 +313,7 @@ def test_compare_reads_the_iteration_cap_as_a_budget_not_a_set_up(tmp_path, caps
     runs = {}
     for k, (name, cap, minutes, sets) in enumerate((("capped", 500, 7.5, []), ("timed", 100000, 8.0, []),
                                                      ("short", 100000, 3.5, []),
-                                                     ("ent", 500, 8.0, ["reward.w_pos=3.0"]))):
+                                                     ("wpos", 500, 8.0, ["reward.w_pos=3.0"]))):
         runs[name] = _write_run(tmp_path / name, rng.uniform(0.2, 0.9, (2, 2)), clips, "rl", sets, seed=k)
         cfg = json.loads((tmp_path / name / "config.json").read_text())
         assert "iterations" in cfg, "the cap is in config.json: what this test is about"
@@ -325,7 +325,7 @@ def test_compare_reads_the_iteration_cap_as_a_budget_not_a_set_up(tmp_path, caps
     assert "iterations=" not in capsys.readouterr().out
     assert main(["compare", runs["capped"], runs["timed"], runs["short"], "--out", str(tmp_path / "b.png")]) == 0
     assert legends[-1] == ["RL (trained 3.5 min, 0.2 M)", "RL (trained 7.5-8.0 min, 0.5 M)"]
-    assert main(["compare", runs["capped"], runs["ent"], "--out", str(tmp_path / "c.png")]) == 0
+    assert main(["compare", runs["capped"], runs["wpos"], "--out", str(tmp_path / "c.png")]) == 0
     assert legends[-1] == ["RL (reward.w_pos=1.0)", "RL (reward.w_pos=3.0)"], legends[-1]
     capsys.readouterr()
 
