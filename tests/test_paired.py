@@ -194,9 +194,9 @@ def test_compare_gives_each_set_up_variant_of_a_method_its_own_bar(tmp_path, cap
     assert "rm0 is given twice" in capsys.readouterr().err
 
 
-def test_compare_tells_agents_scored_in_other_set_ups_apart(tmp_path, capsys, monkeypatch):
-    """`eval --agent NAME --set ...` records its overrides (as a checkpoint's evaluation does), and compare
-    draws the agent in each set-up as a bar of its own instead of averaging them."""
+def _record_legends(monkeypatch) -> list:
+    """A list that gets each saved figure's legend entries (the figure's legend, else its first axes'), in
+    the order the figures are saved; the figures are still written."""
     import matplotlib.figure
 
     legends = []
@@ -204,6 +204,13 @@ def test_compare_tells_agents_scored_in_other_set_ups_apart(tmp_path, capsys, mo
     monkeypatch.setattr(matplotlib.figure.Figure, "savefig", lambda fig, *a, **k: (legends.append(
         [t.get_text() for t in (fig.legends[0] if fig.legends else fig.axes[0].get_legend()).get_texts()]),
         real(fig, *a, **k))[1])
+    return legends
+
+
+def test_compare_tells_agents_scored_in_other_set_ups_apart(tmp_path, capsys, monkeypatch):
+    """`eval --agent NAME --set ...` records its overrides (as a checkpoint's evaluation does), and compare
+    draws the agent in each set-up as a bar of its own instead of averaging them."""
+    legends = _record_legends(monkeypatch)
     short, plain = tmp_path / "short", tmp_path / "plain"
     common = ["eval", "--agent", "zero", "--device", "cpu", "--clips", "1", "--seeds", "1"]
     assert main([*common, "--set", "termination.episode_length_s=1.0", "--out", str(short)]) == 0
@@ -301,13 +308,7 @@ def test_compare_reads_the_iteration_cap_as_a_budget_not_a_set_up(tmp_path, caps
     """`--iterations` caps a run as `--max-minutes` does: two runs that differ only by their cap are seeds of
     one bar when they trained at one budget (progress.csv), and bars of their own when they did not; another
     learning setting beside the cap still makes a variant."""
-    import matplotlib.figure
-
-    legends = []
-    real = matplotlib.figure.Figure.savefig
-    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", lambda fig, *a, **k: (legends.append(
-        [t.get_text() for t in (fig.legends[0] if fig.legends else fig.axes[0].get_legend()).get_texts()]),
-        real(fig, *a, **k))[1])
+    legends = _record_legends(monkeypatch)
     rng = np.random.default_rng()
     clips = ["c0", "c1"]
     runs = {}
