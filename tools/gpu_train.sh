@@ -38,6 +38,7 @@ if [[ -z ${RUNS:-} ]]; then
   done; done
 fi
 IFS=';' read -ra specs <<<"$RUNS"
+resumes() { [[ $RESUME == 1 || -z $1 ]]; }  # a spec whose method ($1) is empty, or RESUME=1: continue runs/gpu/<name>
 new_run_args() {  # args=( a new run's train flags ): method, iterations, run folder, then the spec's own flags
   args=(--object "$OBJECT" --mode "$MODE" --method "$1" --num-envs "$ENVS" --iterations "$2" --run-dir "$3")
   args+=("${@:4}")
@@ -48,7 +49,7 @@ if [[ ${WARMUP:-0} == 1 ]]; then
   for spec in "${specs[@]}"; do
     [[ -z $spec ]] && continue
     IFS='|' read -r name method flags <<<"$spec"
-    if [[ $RESUME == 1 || -z $method ]]; then echo "gpu_train: warm-up: $name resumes a run; name its method to warm it"; continue; fi
+    if resumes "$method"; then echo "gpu_train: warm-up: $name resumes a run; name its method to warm it"; continue; fi
     rm -rf "$WARM_DIR/$name"; mkdir -p "$WARM_DIR"; t=$(date +%s)
     # shellcheck disable=SC2086
     new_run_args "$method" 1 "$WARM_DIR/$name" $flags
@@ -66,7 +67,7 @@ for spec in "${specs[@]}"; do
   [[ -z $spec ]] && continue
   IFS='|' read -r name method flags <<<"$spec"
   names+=("$name")
-  if [[ $RESUME == 1 || -z $method ]]; then
+  if resumes "$method"; then
     args=(--resume "runs/gpu/$name")
   else
     # shellcheck disable=SC2086
